@@ -1,0 +1,267 @@
+"""Shared FMI glue for every FMU of this package: declarative variables on top of pythonfmu.
+
+A model's FMU shell subclasses :class:`ModelSlave`, lists its interface once in
+``variables`` and implements ``do_step`` by calling the pure model code.  This module is
+bundled into every FMU (with an empty ``cosim/__init__.py``), so it imports nothing but
+the standard library and pythonfmu.
+
+What the glue adds to pythonfmu:
+
+* units on every Real variable and the matching ``<UnitDefinitions>``;
+* ``<InitialUnknowns>`` listing every output, which pythonfmu leaves out although FMI 2.0
+  requires it for outputs whose ``initial`` is ``calculated``;
+* matrix parameters ``K[i,j]`` following the structured naming convention;
+* start values of parameters read from ``resources/parameters.json``, which the build
+  writes with the designed gains (so the FMU needs no design library at run time);
+* ``get_real``/``set_real`` without per-call type checks (they run at every 1 ms step).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import ClassVar
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String
+
+#: SI base-unit exponents of every unit used by the FMUs (FMI 2.0 ``<BaseUnit>``).
+UNITS: dict[str, dict[str, int]] = {
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "m2": {"m": 2},
+    "s": {"s": 1},
+    "1/s": {"s": -1},
+    "kg": {"kg": 1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "m/(V.s)": {"kg": -1, "m": -1, "s": 2, "A": 1},
+    "px": {},
+    "1": {},
+}
+
+PARAMETERS_FILE = "parameters.json"
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar FMU variable.
+
+    Parameters
+    ----------
+    name : str
+        FMI name, e.g. ``"psi"`` or ``"K[1,3]"``.
+    causality : {"input", "output", "parameter", "local"}
+    start : float or str
+        Start value (inputs, parameters); outputs have ``initial="calculated"``.
+    unit : str
+        Key of :data:`UNITS` (``""`` for none).
+    description : str
+        Free text shown by importing tools; cite the thesis equation where there is one.
+    variability : str, optional
+        FMI variability; defaults to ``fixed`` for parameters, ``continuous`` otherwise.
+    minimum, maximum : float, optional
+        Allowed range (FMI ``min``/``max``); scenario files are checked against it.
+    choices : tuple of str, optional
+        Allowed values of a String parameter.
+    """
+
+    name: str
+    causality: str
+    start: float | str = 0.0
+    unit: str = ""
+    description: str = ""
+    variability: str | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] = ()
+
+    @property
+    def attribute(self) -> str:
+        """Python attribute that holds the value (``K[1,3]`` is held by ``K``)."""
+        return self.name.split("[", 1)[0]
+
+
+def matrix_parameter(
+    name: str, shape: tuple[int, int], unit: str = "", description: str = ""
+) -> tuple[Variable, ...]:
+    """Declare the elements ``name[i,j]`` (1-based, row-major) of a matrix parameter.
+
+    Parameters
+    ----------
+    name : str
+        Matrix name, e.g. ``"K"``.
+    shape : tuple of int
+        ``(rows, columns)``.
+
+    Returns
+    -------
+    tuple of Variable
+        ``rows * columns`` parameters; the slave holds them as ``self.<name>``, a list of
+        row lists of float.
+    """
+    rows, columns = shape
+    return tuple(
+        Variable(f"{name}[{i + 1},{j + 1}]", "parameter", 0.0, unit, description)
+        for i in range(rows)
+        for j in range(columns)
+    )
+
+
+def _matrix_index(name: str) -> tuple[int, int]:
+    i, j = name[name.index("[") + 1 : -1].split(",")
+    return int(i) - 1, int(j) - 1
+
+
+def _set_element(matrix: list[list[float]], i: int, j: int, value: float) -> None:
+    matrix[i][j] = float(value)
+
+
+class ModelSlave(Fmi2Slave):
+    """Base class of every FMU shell: declares ``variables`` and keeps pythonfmu details here.
+
+    Subclasses set the class attributes ``variables``, ``description`` and implement
+    ``do_step``.  Values live as plain attributes (``self.psi``) or, for matrix parameters,
+    as ``self.K[i][j]``.
+    """
+
+    variables: ClassVar[tuple[Variable, ...]] = ()
+    author = "pendulum3d-cosim contributors"
+    license = "MIT"
+    version = "0.1.0"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._real_getters: list = []
+        self._real_setters: list = []
+        self._units: dict[int, str] = {}
+        self._declared: dict[int, Variable] = {}
+        self._declare_storage()
+        for variable in self.variables:
+            self._register(variable)
+        self._load_baked_parameters()
+
+    # -- declaration -------------------------------------------------------------------
+    def _declare_storage(self) -> None:
+        shapes: dict[str, tuple[int, int]] = {}
+        for variable in self.variables:
+            if "[" in variable.name:
+                i, j = _matrix_index(variable.name)
+                rows, columns = shapes.get(variable.attribute, (0, 0))
+                shapes[variable.attribute] = (max(rows, i + 1), max(columns, j + 1))
+            else:
+                setattr(self, variable.name, variable.start)
+        for name, (rows, columns) in shapes.items():
+            setattr(self, name, [[0.0] * columns for _ in range(rows)])
+        for variable in self.variables:
+            if "[" in variable.name:
+                i, j = _matrix_index(variable.name)
+                getattr(self, variable.attribute)[i][j] = float(variable.start)
+
+    def _register(self, variable: Variable) -> None:
+        causality = Fmi2Causality[variable.causality]
+        if variable.variability is not None:
+            variability = Fmi2Variability[variable.variability]
+        elif causality == Fmi2Causality.parameter:
+            variability = Fmi2Variability.fixed
+        elif isinstance(variable.start, str):
+            variability = Fmi2Variability.discrete
+        else:
+            variability = Fmi2Variability.continuous
+        initial = Fmi2Initial.calculated if causality == Fmi2Causality.output else None
+        if "[" in variable.name:
+            matrix = getattr(self, variable.attribute)
+            i, j = _matrix_index(variable.name)
+            getter = partial(list.__getitem__, matrix[i], j)
+            setter = partial(_set_element, matrix, i, j)
+        else:
+            getter = partial(getattr, self, variable.name)
+            setter = partial(setattr, self, variable.name)
+        kind = String if isinstance(variable.start, str) else Real
+        description = variable.description
+        if variable.choices:
+            description = f"{description} (one of: {', '.join(variable.choices)})".strip()
+        fmi_variable = kind(
+            variable.name,
+            causality=causality,
+            variability=variability,
+            initial=initial,
+            description=description or None,
+            getter=getter,
+            setter=setter,
+        )
+        self.register_variable(fmi_variable)
+        self._declared[fmi_variable.value_reference] = variable
+        if kind is Real:
+            reference = fmi_variable.value_reference
+            while len(self._real_getters) <= reference:
+                self._real_getters.append(None)
+                self._real_setters.append(None)
+            self._real_getters[reference] = getter
+            self._real_setters[reference] = setter
+            if variable.unit:
+                self._units[reference] = variable.unit
+
+    def _load_baked_parameters(self) -> None:
+        """Apply the start values the build baked into ``resources/parameters.json``."""
+        if not self.resources:
+            return
+        path = Path(self.resources) / PARAMETERS_FILE
+        if not path.is_file():
+            return
+        baked = json.loads(path.read_text())
+        by_name = {variable.name: variable for variable in self.vars.values()}
+        for name, value in baked.items():
+            if name in by_name:
+                by_name[name].setter(value)
+
+    def matrix(self, name: str) -> list[list[float]]:
+        """Return matrix parameter ``name`` as a list of row lists (a copy)."""
+        return [list(row) for row in getattr(self, name)]
+
+    # -- hot path: no per-call type checks ------------------------------------------------
+    def get_real(self, vrs):
+        getters = self._real_getters
+        return [getters[vr]() for vr in vrs]
+
+    def set_real(self, vrs, values):
+        setters = self._real_setters
+        for vr, value in zip(vrs, values, strict=True):
+            setters[vr](value)
+
+    # -- model description ----------------------------------------------------------------
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
+        root = super().to_xml(model_options or {})
+        used_units = sorted(set(self._units.values()))
+        if used_units:
+            position = list(root).index(root.find("CoSimulation")) + 1
+            definitions = Element("UnitDefinitions")
+            for unit in used_units:
+                unit_node = SubElement(definitions, "Unit", name=unit)
+                exponents = {k: str(v) for k, v in UNITS[unit].items()}
+                SubElement(unit_node, "BaseUnit", exponents)
+            root.insert(position, definitions)
+        for node in root.find("ModelVariables"):
+            reference = int(node.get("valueReference"))
+            real = node.find("Real")
+            if real is None:
+                continue
+            if reference in self._units:
+                real.set("unit", self._units[reference])
+            declared = self._declared[reference]
+            if declared.minimum is not None:
+                real.set("min", f"{declared.minimum:.16g}")
+            if declared.maximum is not None:
+                real.set("max", f"{declared.maximum:.16g}")
+        structure = root.find("ModelStructure")
+        outputs = structure.find("Outputs")
+        if outputs is not None:
+            initial_unknowns = SubElement(structure, "InitialUnknowns")
+            for unknown in outputs:
+                SubElement(initial_unknowns, "Unknown", index=unknown.get("index"))
+        return root
