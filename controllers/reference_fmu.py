@@ -1,0 +1,90 @@
+"""Reference.fmu: the cart's reference path, regulation or the ramp-then-circle of Table 4.1."""
+
+from __future__ import annotations
+
+from controllers.reference import KINDS, ReferenceParameters, reference
+from cosim.slave import ModelSlave, Variable
+
+_DEFAULT = ReferenceParameters()
+
+
+class Reference(ModelSlave):
+    """Outputs r_x, r_y at the end of each step (r(t + h) after doStep(t, h))."""
+
+    description = (
+        "Reference path of the cart: zero (regulation, thesis 4.2.1) or the ramp then "
+        "circle of Table 4.1 with constant or linearly increasing omega (4.2.2.5)"
+    )
+    variables = (
+        Variable("r_x", "output", 0.0, "m", "reference cart position x"),
+        Variable("r_y", "output", 0.0, "m", "reference cart position y"),
+        Variable("kind", "parameter", _DEFAULT.kind, "", "reference kind", choices=KINDS),
+        Variable(
+            "radius",
+            "parameter",
+            _DEFAULT.radius,
+            "m",
+            "circle radius R (4.2.2.5)",
+            minimum=0.0,
+            maximum=0.2,
+        ),
+        Variable(
+            "omega",
+            "parameter",
+            _DEFAULT.omega,
+            "rad/s",
+            "angular velocity at circle start (4.94)",
+            minimum=-20.0,
+            maximum=20.0,
+        ),
+        Variable(
+            "omega_rate",
+            "parameter",
+            _DEFAULT.omega_rate,
+            "rad/s2",
+            "d omega / dt (0.01 in 4.2.2.5's varying case)",
+            minimum=-1.0,
+            maximum=1.0,
+        ),
+        Variable(
+            "ramp_start",
+            "parameter",
+            _DEFAULT.ramp_start,
+            "s",
+            "start of the ramp (Table 4.1)",
+            minimum=0.0,
+        ),
+        Variable(
+            "ramp_rate",
+            "parameter",
+            _DEFAULT.ramp_rate,
+            "m/s",
+            "ramp slope along x (Table 4.1)",
+            minimum=0.0,
+            maximum=1.0,
+        ),
+        Variable(
+            "circle_start",
+            "parameter",
+            _DEFAULT.circle_start,
+            "s",
+            "start of the circle (Table 4.1)",
+            minimum=0.0,
+        ),
+    )
+
+    def exit_initialization_mode(self):
+        self.parameters = ReferenceParameters(
+            self.kind,
+            self.radius,
+            self.omega,
+            self.omega_rate,
+            self.ramp_start,
+            self.ramp_rate,
+            self.circle_start,
+        )
+        self.r_x, self.r_y = reference(0.0, self.parameters)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        self.r_x, self.r_y = reference(current_time + step_size, self.parameters)
+        return True
