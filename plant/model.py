@@ -72,11 +72,12 @@ class PendulumParameters:
     max_substep: float = 0.001
 
     def __post_init__(self) -> None:
-        for name in ("M_B", "l", "g", "tau_x", "tau_y", "max_substep"):
-            if not getattr(self, name) > 0.0:
+        for name in ("M_B", "l", "tau_x", "tau_y", "max_substep"):
+            if not getattr(self, name) > 0.0:  # also rejects NaN
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        if not self.V_limit >= 0.0:
-            raise ValueError(f"V_limit must be >= 0 (0 = no limit), got {self.V_limit!r}")
+        for name in ("g", "V_limit"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
 
 
 @lru_cache(maxsize=32)
@@ -160,6 +161,35 @@ def derivatives(
     return psi_dot, psi_ddot, x_dot, x_ddot, vartheta_dot, vartheta_ddot, y_dot, y_ddot
 
 
+@lru_cache(maxsize=32)
+def make_ball_position(p: PendulumParameters) -> Callable[[float, float, float, float], tuple]:
+    """Build the ball-position function (3.20) with the inclinations of ``p`` folded in.
+
+    Returns
+    -------
+    callable
+        ``position(psi, x, vartheta, y)`` [rad, m, rad, m] returning ``(X_B, Y_B, Z_B)``
+        in frame 0 [m].
+    """
+    # Constant trigonometry once: the FMU publishes the ball position every step.
+    sin_alpha, cos_alpha = math.sin(p.alpha), math.cos(p.alpha)
+    cos_beta = math.cos(p.beta)
+    sin_alpha_sin_beta = sin_alpha * math.sin(p.beta)
+    cos_alpha_sin_beta = cos_alpha * math.sin(p.beta)
+    theta, gamma, l = p.theta, p.gamma, p.l
+    sin, cos = math.sin, math.cos
+
+    def position(psi, x, vartheta, y):
+        rod_xz = l * cos(vartheta - gamma)  # rod projected on the x_0 z_0-plane
+        return (
+            x * cos_alpha + y * sin_alpha_sin_beta + rod_xz * sin(psi - theta),
+            y * cos_beta + l * sin(vartheta - gamma),
+            -x * sin_alpha + y * cos_alpha_sin_beta + rod_xz * cos(psi - theta),
+        )
+
+    return position
+
+
 def ball_position(state: Sequence[float], p: PendulumParameters) -> tuple[float, float, float]:
     """Ball position in frame 0, (3.20).
 
@@ -175,15 +205,7 @@ def ball_position(state: Sequence[float], p: PendulumParameters) -> tuple[float,
         ``(X_B, Y_B, Z_B)`` [m].
     """
     psi, _, x, _, vartheta, _, y, _ = state
-    sin_alpha, cos_alpha = math.sin(p.alpha), math.cos(p.alpha)
-    sin_beta, cos_beta = math.sin(p.beta), math.cos(p.beta)
-    s_psi, c_psi = math.sin(psi - p.theta), math.cos(psi - p.theta)
-    s_vt, c_vt = math.sin(vartheta - p.gamma), math.cos(vartheta - p.gamma)
-    return (
-        x * cos_alpha + y * sin_alpha * sin_beta + p.l * c_vt * s_psi,
-        y * cos_beta + p.l * s_vt,
-        -x * sin_alpha + y * cos_alpha * sin_beta + p.l * c_vt * c_psi,
-    )
+    return make_ball_position(p)(psi, x, vartheta, y)
 
 
 def energy(state: Sequence[float], p: PendulumParameters) -> float:
@@ -282,6 +304,7 @@ class PendulumModel:
         self.p = p
         self.state: list[float] = [float(value) for value in state]
         self._accelerations = make_accelerations(p)
+        self._ball_position = make_ball_position(p)
 
     def step(self, V_x: float, V_y: float, h: float) -> None:
         """Advance the state by ``h`` with the voltages held (zero-order hold).
@@ -353,4 +376,5 @@ class PendulumModel:
 
     def ball_position(self) -> tuple[float, float, float]:
         """Ball position ``(X_B, Y_B, Z_B)`` in frame 0 [m], (3.20), of the current state."""
-        return ball_position(self.state, self.p)
+        psi, _, x, _, vartheta, _, y, _ = self.state
+        return self._ball_position(psi, x, vartheta, y)
