@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 
-import control
 import numpy as np
 
 from controllers.linear_model import NominalPlant, axis_matrices, plant_matrices
@@ -49,6 +48,8 @@ def design_estimator(
     L : ndarray, shape (8, 4)
         Estimator gain; the thesis prints its transpose (4x8) as (4.48).
     """
+    import control  # design time only: the FMUs import this module without python-control
+
     A, _, C = plant_matrices(plant)
     Q = np.diag(np.asarray(Q_diag, dtype=float))
     R = np.diag(np.asarray(R_diag, dtype=float))
@@ -95,6 +96,34 @@ def rk4_transition(F: np.ndarray, G: np.ndarray, h: float) -> tuple[np.ndarray, 
     for _ in range(substeps):
         Phi, Gamma = phi @ Phi, phi @ Gamma + gamma
     return Phi, Gamma
+
+
+class TransitionCache:
+    """Transition rows ``[Phi | Gamma]`` of ``z' = F z + G w`` per step size, as plain floats.
+
+    Computed once per distinct step size with :func:`rk4_transition`; the run-time users
+    (estimators, servo-compensators) multiply them out in plain floats, which is faster
+    than NumPy on vectors of 2 to 7 elements.
+
+    Parameters
+    ----------
+    F : array_like, shape (n, n)
+    G : array_like, shape (n, m)
+    """
+
+    def __init__(self, F, G):
+        self._F = np.asarray(F, dtype=float)
+        self._G = np.asarray(G, dtype=float)
+        self._rows: dict[float, tuple[tuple[float, ...], ...]] = {}
+
+    def rows(self, h: float) -> tuple[tuple[float, ...], ...]:
+        """``n`` rows of ``n + m`` floats: ``z+ = Phi z + Gamma w`` over ``h`` [s]."""
+        rows = self._rows.get(h)
+        if rows is None:
+            Phi, Gamma = rk4_transition(self._F, self._G, h)
+            rows = tuple(tuple(float(v) for v in row) for row in np.hstack((Phi, Gamma)))
+            self._rows[h] = rows
+        return rows
 
 
 def axis_gain(L: np.ndarray, axis: int) -> np.ndarray:
@@ -162,10 +191,10 @@ class AxisEstimator:
     """
 
     def __init__(self, A, B, L):
-        self._A = np.asarray(A, dtype=float).reshape(4, 4)
-        self._B = np.asarray(B, dtype=float).reshape(4, 1)
-        self._L = np.asarray(L, dtype=float).reshape(4, 2)
-        self._transitions: dict[float, tuple[tuple[float, ...], ...]] = {}
+        A = np.asarray(A, dtype=float).reshape(4, 4)
+        B = np.asarray(B, dtype=float).reshape(4, 1)
+        L = np.asarray(L, dtype=float).reshape(4, 2)
+        self._transitions = TransitionCache(A - L @ AXIS_C, np.hstack((B, L)))
         self._h = 0.0
         self._rows: tuple[tuple[float, ...], ...] = ()
         self.reset()
@@ -176,18 +205,6 @@ class AxisEstimator:
         self.angle_rate = 0.0
         self.position = 0.0
         self.velocity = 0.0
-
-    def _use_step(self, h: float) -> None:
-        rows = self._transitions.get(h)
-        if rows is None:
-            Phi, Gamma = rk4_transition(
-                self._A - self._L @ AXIS_C, np.hstack((self._B, self._L)), h
-            )
-            # One row of [Phi | Gamma] per state as plain floats: faster than NumPy on 4x7.
-            rows = tuple(tuple(float(v) for v in row) for row in np.hstack((Phi, Gamma)))
-            self._transitions[h] = rows
-        self._rows = rows
-        self._h = h
 
     def update(self, u: float, angle: float, position: float, h: float) -> None:
         """Advance the estimate by ``h`` [s] with ``u`` [V] and the measurement held.
@@ -204,7 +221,7 @@ class AxisEstimator:
             Step size [s].
         """
         if h != self._h:
-            self._use_step(h)
+            self._rows, self._h = self._transitions.rows(h), h
         a, b, c, d = self.angle, self.angle_rate, self.position, self.velocity
         r0, r1, r2, r3 = self._rows
         self.angle = (
