@@ -42,8 +42,9 @@ class FmuSpec:
     model_identifier : str
         FMU model identifier, slave class name and file stem (``Pendulum3D``).
     script : str
-        Slave script relative to :data:`SOURCE_ROOT` (``plant/pendulum3d_fmu.py``).
-    package : str
+        Slave script relative to :data:`SOURCE_ROOT` (``plant/pendulum3d_fmu.py``), or an
+        absolute path.
+    package : str or None
         The pure-model package the slave imports, bundled into ``resources/``.
     controller_id : str or None
         For controller FMUs, the id whose ``design_<id>()`` is baked in.
@@ -51,7 +52,7 @@ class FmuSpec:
 
     model_identifier: str
     script: str
-    package: str
+    package: str | None
     controller_id: str | None = None
 
     @property
@@ -88,7 +89,9 @@ def baked_parameters(spec: FmuSpec) -> dict[str, float]:
     return flatten_parameters(design())
 
 
-def _package_files(package: str, script: Path) -> list[Path]:
+def _package_files(package: str | None, script: Path) -> list[Path]:
+    if package is None:
+        return []
     root = SOURCE_ROOT / package
     return sorted(
         path
@@ -100,16 +103,20 @@ def _package_files(package: str, script: Path) -> list[Path]:
     )
 
 
-def source_digest(spec: FmuSpec, baked: dict[str, float]) -> str:
-    """SHA-256 over everything that goes into the FMU (sources, glue, baked gains)."""
+def source_digest(spec: FmuSpec) -> str:
+    """SHA-256 over the sources that go into the FMU.
+
+    The baked gains are computed from the design code, which is part of the sources, so
+    they need not (and, to keep ``cosim run`` from importing python-control, must not) be
+    computed to decide whether to rebuild.
+    """
     digest = hashlib.sha256()
     digest.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
     files = [spec.script_path, *(SOURCE_ROOT / "cosim" / name for name in GLUE_FILES)]
     files += _package_files(spec.package, spec.script_path)
     for path in files:
-        digest.update(str(path.relative_to(SOURCE_ROOT)).encode())
+        digest.update(path.name.encode())
         digest.update(path.read_bytes())
-    digest.update(json.dumps(baked, sort_keys=True).encode())
     return digest.hexdigest()
 
 
@@ -124,12 +131,14 @@ def built_digest(fmu_path: Path) -> str | None:
 
 def _stage(spec: FmuSpec, staging: Path, baked: dict[str, float], digest: str) -> list[Path]:
     """Copy what the FMU bundles into ``staging``; return pythonfmu's project files."""
-    package_dir = staging / spec.package
-    for path in _package_files(spec.package, spec.script_path):
-        target = package_dir / path.relative_to(SOURCE_ROOT / spec.package)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(path, target)
-    project_files = [package_dir]
+    project_files = []
+    if spec.package is not None:
+        package_dir = staging / spec.package
+        for path in _package_files(spec.package, spec.script_path):
+            target = package_dir / path.relative_to(SOURCE_ROOT / spec.package)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, target)
+        project_files.append(package_dir)
     if spec.package != "cosim":
         glue_dir = staging / "cosim"
         glue_dir.mkdir()
@@ -162,17 +171,18 @@ def build_fmu(model_identifier: str, out_dir: Path | str | None = None, force: b
     pathlib.Path
         Path of the FMU (``<out_dir>/<model_identifier>.fmu``).
     """
-    return _build(fmu_specs()[model_identifier], out_dir, force)[0]
+    return build_spec(fmu_specs()[model_identifier], out_dir, force)[0]
 
 
-def _build(spec: FmuSpec, out_dir: Path | str | None, force: bool) -> tuple[Path, bool]:
+def build_spec(spec: FmuSpec, out_dir: Path | str | None, force: bool) -> tuple[Path, bool]:
+    """Build the FMU described by ``spec``; return its path and whether it was rebuilt."""
     out_dir = Path(out_dir) if out_dir is not None else default_fmu_dir()
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{spec.model_identifier}.fmu"
-    baked = baked_parameters(spec)
-    digest = source_digest(spec, baked)
+    digest = source_digest(spec)
     if not force and target.is_file() and built_digest(target) == digest:
         return target, False
+    baked = baked_parameters(spec)
     saved_path = list(sys.path)  # pythonfmu inserts the script folder into sys.path
     with tempfile.TemporaryDirectory(prefix=f"build-{spec.model_identifier}-") as temp:
         staging = Path(temp) / "stage"
@@ -209,7 +219,7 @@ def build_all(
     for identifier, spec in fmu_specs().items():
         if not spec.script_path.is_file():
             raise FileNotFoundError(f"{spec.script}: slave script of {identifier} is missing")
-        path, rebuilt = _build(spec, out_dir, force)
+        path, rebuilt = build_spec(spec, out_dir, force)
         paths[identifier] = path
         if report is not None:
             report(identifier, path, rebuilt)

@@ -1,0 +1,178 @@
+"""Low-level access to one FMI 2.0 co-simulation FMU, on top of fmpy.
+
+fmpy loads the binary, reads the model description and instantiates; the hot path then
+calls the raw ctypes functions of the binary (``fmi2DoStep``, ``fmi2GetReal``,
+``fmi2SetReal``) with value-reference and value arrays prepared once, and checks the
+returned status itself.  fmpy's convenience wrappers build new ctypes arrays on every call.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import fmpy
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.model_description import ModelDescription
+
+STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+FMI2_WARNING = 1
+
+RealArray = ctypes.c_double
+ReferenceArray = ctypes.c_uint
+
+
+class FmuError(RuntimeError):
+    """An FMU call returned fmi2Discard, fmi2Error or fmi2Fatal, or the FMU raised."""
+
+    def __init__(self, instance: str, call: str, status: int, time: float | None = None):
+        self.instance, self.call, self.status, self.time = instance, call, status, time
+        name = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+        at = "" if time is None else f" at t = {time:.6g} s"
+        super().__init__(f"{instance}: {call} returned fmi2{name}{at}")
+
+
+@dataclass(frozen=True)
+class LogMessage:
+    """A message an FMU sent through the fmi2CallbackLogger."""
+
+    instance: str
+    status: int
+    category: str
+    text: str
+
+
+class FmuInstance:
+    """One instantiated co-simulation FMU.
+
+    Parameters
+    ----------
+    path : path
+        The ``.fmu`` archive.
+    instance_name : str
+        Instance name (``plant``, ``camera``, ...).
+    log : callable, optional
+        Receives every :class:`LogMessage` the FMU logs.
+    model_description : fmpy ModelDescription, optional
+        Already read model description (read from ``path`` otherwise).
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        instance_name: str,
+        log: Callable[[LogMessage], None] | None = None,
+        model_description: ModelDescription | None = None,
+    ):
+        self.path = Path(path)
+        self.name = instance_name
+        self.model_description = model_description or fmpy.read_model_description(self.path)
+        self.variables = {v.name: v for v in self.model_description.modelVariables}
+        self._unzip_dir = tempfile.mkdtemp(prefix=f"cosim-{instance_name}-")
+        fmpy.extract(self.path, unzipdir=self._unzip_dir)
+        self._log = log
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self._callbacks.freeMemory = defaultCallbacks.freeMemory
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(self._callbacks))
+        except (ImportError, OSError):  # the proxy only formats variadic arguments
+            pass
+        self.fmu = FMU2Slave(
+            guid=self.model_description.guid,
+            unzipDirectory=self._unzip_dir,
+            modelIdentifier=self.model_description.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self.component = self.fmu.component
+        dll = self.fmu.dll
+        # raw binary functions; fmpy has already set their argtypes and restype (int)
+        self.do_step_function = dll.fmi2DoStep
+        self.get_real_function = dll.fmi2GetReal
+        self.set_real_function = dll.fmi2SetReal
+
+    def _on_log(self, environment, instance_name, status, category, message):
+        if self._log is not None:
+            self._log(
+                LogMessage(
+                    self.name,
+                    int(status),
+                    (category or b"").decode(errors="replace"),
+                    (message or b"").decode(errors="replace"),
+                )
+            )
+
+    def value_reference(self, name: str) -> int:
+        """Value reference of variable ``name`` (KeyError if the FMU has none)."""
+        return self.variables[name].valueReference
+
+    def set_start_values(self, values: dict[str, float | str | bool | int]) -> None:
+        """Set parameters and start values by name (before initialisation)."""
+        setters = {
+            "Real": self.fmu.setReal,
+            "Integer": self.fmu.setInteger,
+            "Enumeration": self.fmu.setInteger,
+            "Boolean": self.fmu.setBoolean,
+            "String": self.fmu.setString,
+        }
+        for name, value in values.items():
+            variable = self.variables[name]
+            self._checked(
+                f"fmi2Set{variable.type} {name}",
+                setters[variable.type],
+                [variable.valueReference],
+                [value],
+            )
+
+    def initialize(self, start_time: float, stop_time: float) -> None:
+        """setupExperiment, enterInitializationMode, exitInitializationMode."""
+        self._checked(
+            "fmi2SetupExperiment",
+            self.fmu.setupExperiment,
+            startTime=start_time,
+            stopTime=stop_time,
+        )
+        self._checked("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+        self._checked("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+
+    def get_reals(self, names: list[str]) -> list[float]:
+        """Read Real variables by name (not for the hot path)."""
+        return self._checked(
+            "fmi2GetReal", self.fmu.getReal, [self.value_reference(n) for n in names]
+        )
+
+    def _checked(self, call: str, function, *args, **kwargs):
+        try:
+            return function(*args, **kwargs)
+        except fmpy.fmi1.FMICallException as error:
+            raise FmuError(self.name, call, error.status) from None
+
+    def close(self) -> None:
+        """terminate, freeInstance and remove the extracted files (errors ignored)."""
+        try:
+            self.fmu.terminate()
+        except Exception:  # noqa: BLE001 - an FMU that failed may refuse to terminate
+            pass
+        try:
+            self.fmu.freeInstance()
+        except Exception:  # noqa: BLE001
+            pass
+        shutil.rmtree(self._unzip_dir, ignore_errors=True)
+
+
+def reference_array(references: list[int]) -> ctypes.Array:
+    """A ctypes ``fmi2ValueReference[]`` holding ``references``."""
+    return (ReferenceArray * len(references))(*references)
+
+
+def real_array(size: int) -> ctypes.Array:
+    """A zeroed ctypes ``fmi2Real[size]``."""
+    return (RealArray * size)()

@@ -1,0 +1,27 @@
+"""Test system for the master: y holds the input u seen at the start of each step.
+
+``fail_at`` > 0 makes doStep return an error at that time, and ``nan_at`` > 0 makes the
+output NaN from that time on, for the master's fault handling tests.
+"""
+
+import math
+
+from cosim.slave import ModelSlave, Variable
+
+
+class SampleHold(ModelSlave):
+    description = "sample-and-hold of the input u, for the master's tests"
+    variables = (
+        Variable("u", "input", 0.0, "1", "input"),
+        Variable("y", "output", 0.0, "1", "u at the start of the last step"),
+        Variable("steps", "output", 0.0, "1", "number of doStep calls"),
+        Variable("fail_at", "parameter", -1.0, "s", "time of a simulated fmi2Error"),
+        Variable("nan_at", "parameter", -1.0, "s", "time from which y is NaN"),
+    )
+
+    def do_step(self, current_time, step_size):
+        if 0.0 <= self.fail_at <= current_time:
+            return False
+        self.y = math.nan if 0.0 <= self.nan_at <= current_time else self.u
+        self.steps += 1.0
+        return True
