@@ -87,22 +87,22 @@ def design_state_feedback(
 
 
 def design_state_feedback_tracking(
-    plant: NominalPlant = NOMINAL_PLANT, **options
+    plant: NominalPlant = NOMINAL_PLANT,
+    Q_diag: Sequence[float] = Q_DIAG,
+    R_diag: Sequence[float] = R_DIAG_PRINTED_K,
+    estimator_Q_diag: Sequence[float] = ESTIMATOR_Q_DIAG,
+    estimator_R_diag: Sequence[float] = ESTIMATOR_R_DIAG,
 ) -> dict[str, np.ndarray]:
     """Gains of the tracker 4.2.2.1: ``K``, ``L`` of the regulator and ``K_r`` (4.78).
 
-    Parameters
-    ----------
-    plant : NominalPlant
-    **options
-        Weights passed to :func:`design_state_feedback`.
+    Parameters are those of :func:`design_state_feedback`.
 
     Returns
     -------
     dict
         ``K`` (2, 8), ``L`` (8, 4) and ``K_r`` (2, 2).
     """
-    gains = design_state_feedback(plant, **options)
+    gains = design_state_feedback(plant, Q_diag, R_diag, estimator_Q_diag, estimator_R_diag)
     gains["K_r"] = reference_gain(gains["K"], plant)
     return gains
 
