@@ -2,7 +2,7 @@
 
 The ball of mass ``M_B`` sits at the end of a massless rod of length ``l`` on the cart.
 Its position in frame 0 is (3.20); the pendulum angles psi, vartheta obey (3.34)/(3.35)
-(read with the typos of DESIGN.md section 8 corrected) and the cart is velocity-driven by
+(typos corrected, see docs/plant.md) and the cart is velocity-driven by
 the first-order motor/cart models (3.37)/(3.38), so the cart accelerations are known and
 (3.34)/(3.35) are solved for the angular accelerations.  The angular mass matrix of
 (3.34)/(3.35) is diag(l^2 cos^2(vartheta - gamma), l^2): the psi-vartheta coupling term
@@ -113,11 +113,11 @@ def make_accelerations(p: PendulumParameters) -> Accelerations:
         y_ddot = gain_y * V_y - inv_tau_y * y_dot  # (3.38)
         s_psi, c_psi = sin(psi - theta), cos(psi - theta)
         s_vt, c_vt = sin(vartheta - gamma), cos(vartheta - gamma)
-        # (3.34) divided by M_B l^2 cos(vartheta - gamma), with \dot\varphi read as \dot\psi:
-        # cos * psi_ddot = 2 sin psi_dot vartheta_dot - (a_x x_ddot + a_y y_ddot) / l
-        #                  + g/l sin(psi - theta)
-        a_x = cos_alpha * c_psi + sin_alpha * s_psi  # \ddot x coefficient of (3.34)
-        a_y = sin_alpha_sin_beta * c_psi - cos_alpha_sin_beta * s_psi  # \ddot y of (3.34)
+        # (3.34) divided by M_B l^2 cos(vartheta - gamma), \dot\varphi read as \dot\psi:
+        # c_vt psi_ddot = 2 s_vt psi_dot vartheta_dot + g/l s_psi - (a_x x_ddot + a_y y_ddot)/l
+        # with a_x, a_y the \ddot x, \ddot y brackets of (3.34) divided by c_vt.
+        a_x = cos_alpha * c_psi + sin_alpha * s_psi
+        a_y = sin_alpha_sin_beta * c_psi - cos_alpha_sin_beta * s_psi
         psi_ddot = (
             2.0 * s_vt * psi_dot * vartheta_dot
             + g_over_l * s_psi
