@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 import random
+import subprocess
+import sys
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -288,3 +291,32 @@ def test_fmu_matches_the_model_for_one_second(pendulum_fmu):
     for k, name in enumerate(("ball_X", "ball_Y", "ball_Z")):
         np.testing.assert_allclose(result[name], balls[:, k], rtol=1e-12, atol=1e-14)
     assert result["time"][-1] == pytest.approx(1.0)
+
+
+FRESH_PROCESS_RUN = """
+import sys
+import fmpy
+start = {"psi_0": 0.03}
+result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.5, step_size=0.001, start_values=start)
+print(result["psi"][-1], result["ball_Z"][-1])
+print(sys.modules["plant.model"].__file__)  # imported by the FMU, not by this script
+"""
+
+
+def test_fmu_runs_its_bundled_model_in_a_fresh_process(pendulum_fmu, tmp_path):
+    """Only in a fresh process does the FMU run the copy it carries (DESIGN.md section 7)."""
+    completed = subprocess.run(
+        [sys.executable, "-c", FRESH_PROCESS_RUN, pendulum_fmu],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+        check=True,
+    )
+    values, module_file = completed.stdout.strip().splitlines()[-2:]
+    psi, ball_Z = map(float, values.split())
+    model = PendulumModel(PendulumParameters(), [0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    simulate(model, 0.0, 0.0, 0.001, 500)
+    assert psi == pytest.approx(model.state[0], rel=1e-12)
+    assert ball_Z == pytest.approx(model.ball_position()[2], rel=1e-12)
+    assert "resources" in Path(module_file).parts
