@@ -16,7 +16,7 @@ import shutil
 import sys
 import tempfile
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -202,13 +202,16 @@ def build_all(
     out_dir: Path | str | None = None,
     force: bool = False,
     report: Callable[[str, Path, bool], None] | None = None,
+    only: Iterable[str] | None = None,
 ) -> dict[str, Path]:
-    """Build every FMU that is missing or stale.
+    """Build every FMU (or those in ``only``) that is missing or stale.
 
     Parameters
     ----------
     report : callable, optional
         Called as ``report(model_identifier, path, rebuilt)`` after each FMU.
+    only : iterable of str, optional
+        Model identifiers to build (default: all).
 
     Returns
     -------
@@ -216,7 +219,10 @@ def build_all(
         Model identifier -> FMU path.
     """
     paths = {}
+    wanted = None if only is None else set(only)
     for identifier, spec in fmu_specs().items():
+        if wanted is not None and identifier not in wanted:
+            continue
         if not spec.script_path.is_file():
             raise FileNotFoundError(f"{spec.script}: slave script of {identifier} is missing")
         path, rebuilt = build_spec(spec, out_dir, force)

@@ -1,0 +1,64 @@
+"""The ``cosim`` command line: one subcommand per module of :mod:`cosim.commands`.
+
+Exit codes: 0 success; 1 a run that failed (an FMU error, NaN, Ctrl-C); 2 bad input
+(scenario, FMU, arguments), reported as one line on stderr without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: Subcommand modules in cosim/commands/, in the order ``--help`` lists them.
+COMMANDS = ("run", "build", "list", "design", "compare", "calibrate", "check", "export")
+
+EXIT_BAD_INPUT = 2
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with exit code 2 and one line on bad arguments (as for bad scenarios)."""
+
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(
+        prog="cosim",
+        description=(
+            "Co-simulation of the image-guided 3D inverted pendulum (IMR Hannover) as FMI 2.0 "
+            "FMUs: plant, camera, reference and the thesis's eight controllers."
+        ),
+        epilog="Example: cosim run scenarios/circle_ramp.yaml --controller robust_tracking",
+    )
+    subparsers = parser.add_subparsers(
+        dest="command", metavar="COMMAND", parser_class=ArgumentParser
+    )
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"cosim.commands.{name}")
+        except ModuleNotFoundError as error:
+            if error.name != f"cosim.commands.{name}":
+                raise
+            continue
+        module.add_parser(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``cosim`` console script."""
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return args.main(args)
+    except KeyboardInterrupt:
+        print("cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

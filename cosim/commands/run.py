@@ -1,0 +1,116 @@
+"""``cosim run SCENARIO``: simulate a scenario and write results, metrics and plots."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from cosim.cli import EXIT_BAD_INPUT
+
+EXIT_RUN_FAILED = 1
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "run",
+        help="simulate a scenario (results.csv, results.mat, metrics.json, plots)",
+        description=(
+            "Run the closed loop of a scenario file through the FMUs (built first if missing "
+            "or stale) and write results.csv, results.mat, metrics.json, the resolved "
+            "scenario.yaml and PNG plots into the results folder. A pendulum that falls "
+            "ends the run early with a warning (exit 0); an FMU error, a NaN or Ctrl-C ends "
+            "it with the results so far (exit 1); bad input exits 2."
+        ),
+    )
+    parser.add_argument(
+        "scenario", type=Path, help="scenario YAML file, e.g. scenarios/circle_ramp.yaml"
+    )
+    parser.add_argument(
+        "--out", type=Path, metavar="DIR", help="results folder (default: results/<scenario name>)"
+    )
+    parser.add_argument(
+        "--controller",
+        metavar="ID",
+        help="controller id overriding the scenario's (see `cosim list`)",
+    )
+    parser.add_argument("--stop-time", type=float, metavar="S", help="simulated time [s]")
+    parser.add_argument(
+        "--algorithm",
+        choices=("gauss-seidel", "jacobi"),
+        help="coupling algorithm (default: the scenario's, gauss-seidel)",
+    )
+    parser.add_argument("--no-plot", action="store_true", help="do not draw the PNG plots")
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help="report the time per macro step inside each FMU and in the master",
+    )
+    parser.set_defaults(main=main)
+
+
+def main(args) -> int:
+    from cosim.results import OutputError
+    from cosim.run import ProgressBar, run_scenario
+    from cosim.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(
+            args.scenario,
+            controller=args.controller,
+            stop_time=args.stop_time,
+            algorithm=args.algorithm,
+        )
+        if args.out is not None:
+            from cosim.results import check_destination
+
+            check_destination(args.out)
+    except (ScenarioError, OutputError) as error:
+        print(f"cosim run: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    bar = ProgressBar(f"{scenario.name}/{scenario.controller_id}")
+    try:
+        result = run_scenario(
+            scenario, out_dir=args.out, plot=not args.no_plot, progress=bar, profile=args.profile
+        )
+    except (ScenarioError, OutputError) as error:
+        bar.close()
+        print(f"cosim run: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    bar.close()
+    _print_summary(result)
+    if result.stop is None or result.metrics["fell"]:
+        return 0
+    return EXIT_RUN_FAILED
+
+
+def _print_summary(result) -> None:
+    m = result.metrics
+    print(
+        f"{m['scenario']}: controller {m['controller']} ({m['algorithm']}), "
+        f"{m['simulated_time_s']:.3f} s simulated in {m['wall_time_s']:.2f} s "
+        f"({m['realtime_factor']:.1f}x real time)"
+    )
+    for message in result.log:
+        print(f"  {message.instance}: {message.text.strip()}", file=sys.stderr)
+    if result.stop is not None:
+        prefix = "warning" if m["fell"] else "error"
+        print(
+            f"cosim run: {prefix}: {result.stop.message}; results up to then are kept",
+            file=sys.stderr,
+        )
+    print(
+        f"  max |psi| {m['max_abs_psi_deg']:.3f} deg, "
+        f"max |vartheta| {m['max_abs_vartheta_deg']:.3f} deg, "
+        f"max |V_x| {m['max_abs_V_x']:.3f} V, max |V_y| {m['max_abs_V_y']:.3f} V"
+    )
+    if m.get("rms_tracking_error_window_m") is not None:
+        print(
+            f"  from t = {m['window_start_s']:g} s: RMS psi {m['rms_psi_window_deg']:.4f} deg, "
+            f"RMS vartheta {m['rms_vartheta_window_deg']:.4f} deg, RMS tracking error "
+            f"{1e3 * m['rms_tracking_error_window_m']:.3f} mm"
+        )
+    if result.profile is not None:
+        parts = ", ".join(f"{k} {v:.1f}" for k, v in m["profile_us_per_step"].items())
+        print(f"  µs per macro step: {parts}")
+    if result.out_dir is not None:
+        print(f"  results in {result.out_dir}/")
