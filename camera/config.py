@@ -1,0 +1,132 @@
+"""All camera parameters in one place, and the calibrated camera built from them.
+
+The defaults are the camera documented in docs/camera.md: 640 x 480 px, 1600 px focal
+length, 0.6 m above the ball plane, so one pixel is 0.375 mm there and the image covers
++-0.12 m x +-0.09 m; a ball of 15 mm diameter (20 px radius).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from camera.calibration import Calibration, calibrate
+from camera.geometry import CameraGeometry
+from camera.model import CameraModel
+from camera.vision import ImageSensor
+
+
+@dataclass(frozen=True)
+class CameraParameters:
+    """Parameters of Camera.fmu (SI units, angles in rad; names as in the FMU).
+
+    Attributes
+    ----------
+    period, delay, transfer_delay : float
+        Sampling period 8 ms, frame latency 8 ms (thesis 6.2: about 8 ms), host-to-target
+        delay (6.2: about 1 ms when enabled) [s].
+    mode : {"image", "geometric"}
+    noise_px : float
+        Centre noise in geometric mode [px].
+    noise_grey : float
+        Sensor noise in image mode [grey levels of 255].
+    blur_px : float
+        Gaussian blur in image mode [px].
+    seed : int
+    theta, gamma : float
+        Camera inclinations [rad] (3.2.2).
+    alpha, beta : float
+        Table inclinations [rad] (3.17), needed to place the calibration pattern.
+    l : float
+        Pendulum length [m].
+    focal_px, width, height, camera_height, k1 : float
+        See :class:`camera.geometry.CameraGeometry`.
+    ball_radius : float
+        [m].
+    pattern_error : float
+        Print error of the calibration pattern, std of each coordinate [m].
+    roi_size : int
+        Side of the region of interest [px].
+    """
+
+    period: float = 0.008
+    delay: float = 0.008
+    transfer_delay: float = 0.0
+    mode: str = "image"
+    noise_px: float = 0.02
+    noise_grey: float = 2.0
+    blur_px: float = 1.0
+    seed: int = 1
+    theta: float = 0.0
+    gamma: float = 0.0
+    alpha: float = 0.0
+    beta: float = 0.0
+    l: float = 0.5
+    focal_px: float = 1600.0
+    width: int = 640
+    height: int = 480
+    camera_height: float = 0.6
+    k1: float = -0.1
+    ball_radius: float = 0.0075
+    pattern_error: float = 0.00025
+    roi_size: int = 72
+
+    def geometry(self) -> CameraGeometry:
+        """The true camera."""
+        return CameraGeometry(
+            self.width,
+            self.height,
+            self.focal_px,
+            self.camera_height,
+            self.l,
+            self.theta,
+            self.gamma,
+            self.k1,
+        )
+
+    def sensor(self) -> ImageSensor:
+        """The renderer and detector."""
+        return ImageSensor(
+            self.width, self.height, self.noise_grey, self.blur_px, self.roi_size, self.seed
+        )
+
+
+def build_camera(
+    parameters: CameraParameters, start_time: float = 0.0
+) -> tuple[CameraModel, Calibration]:
+    """Calibrate the camera (5.1) and return the model measuring through that calibration.
+
+    Parameters
+    ----------
+    parameters : CameraParameters
+    start_time : float
+        Time of the first step [s].
+
+    Returns
+    -------
+    model : CameraModel
+    calibration : Calibration
+    """
+    geometry, sensor = parameters.geometry(), parameters.sensor()
+    calibration = calibrate(
+        geometry,
+        sensor,
+        alpha=parameters.alpha,
+        beta=parameters.beta,
+        ball_radius=parameters.ball_radius,
+        pattern_error=parameters.pattern_error,
+        seed=parameters.seed,
+    )
+    model = CameraModel(
+        geometry,
+        calibration.mapping,
+        sensor,
+        mode=parameters.mode,
+        period=parameters.period,
+        delay=parameters.delay,
+        transfer_delay=parameters.transfer_delay,
+        ball_radius=parameters.ball_radius,
+        noise_px=parameters.noise_px,
+        seed=parameters.seed,
+        start_time=start_time,
+    )
+    return model, calibration
