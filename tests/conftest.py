@@ -1,0 +1,29 @@
+"""Shared fixtures: FMUs built once per test session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from cosim.build import FmuSpec, build_spec, default_fmu_dir
+
+TESTS = Path(__file__).resolve().parent
+SCENARIOS = TESTS.parent / "scenarios"
+
+
+@pytest.fixture(scope="session")
+def fmu_dir() -> Path:
+    """The package's FMU folder; ``cosim.run`` builds what is missing or stale into it."""
+    return default_fmu_dir()
+
+
+@pytest.fixture(scope="session")
+def test_fmus(tmp_path_factory) -> dict[str, Path]:
+    """The master's small test system (tests/fmus): a ramp source and a sample-and-hold."""
+    out = tmp_path_factory.mktemp("test-fmus")
+    specs = [
+        FmuSpec("RampSource", str(TESTS / "fmus" / "ramp_source_fmu.py"), None),
+        FmuSpec("SampleHold", str(TESTS / "fmus" / "sample_hold_fmu.py"), None),
+    ]
+    return {spec.model_identifier: build_spec(spec, out, force=True)[0] for spec in specs}
