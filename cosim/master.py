@@ -364,7 +364,11 @@ class Master:
             stop = StopInfo("interrupted", t_stop, f"interrupted (Ctrl-C) at t = {t_stop:.3f} s")
         wall_time = wall_clock.perf_counter() - started
         used = records[: row_counter[0]]
-        columns = {name: used[:, j].copy() for j, name in enumerate(names)}
+        index = {name: j for j, name in enumerate(names)}
+        ordered = ["time"] + [  # each instance's outputs in their declared order
+            f"{i.spec.name}.{output}" for i in instances for output in i.outputs
+        ]
+        columns = {name: used[:, index[name]].copy() for name in ordered}
         profile_result = None
         if profile:
             profile_result = dict(timers)

@@ -158,6 +158,12 @@ def run_scenario(
     )
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
     result = master.run(scenario.stop_time, progress=callback, profile=profile)
+    result.columns = {  # plant, camera, controller, reference: the order of DESIGN.md
+        name: values
+        for group in ("time", "plant.", "camera.", "controller.", "reference.")
+        for name, values in result.columns.items()
+        if name == group or name.startswith(group)
+    }
     metrics = run_metrics(scenario, result)
     destination = None
     if write:
