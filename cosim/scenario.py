@@ -351,9 +351,14 @@ def load_scenario(
             raise ScenarioError("command line", "--algorithm", algorithm, " or ".join(ALGORITHMS))
         document["algorithm"] = algorithm
 
-    name = document.get("name", stem)
-    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
-        raise ScenarioError(source, "name", name, "a non-empty name without '/'")
+    scenario_name = document.get("name", stem)
+    if (
+        not isinstance(scenario_name, str)
+        or not scenario_name
+        or "/" in scenario_name
+        or scenario_name.startswith(".")
+    ):
+        raise ScenarioError(source, "name", scenario_name, "a non-empty name without '/'")
     description = document.get("description", "")
     if not isinstance(description, str):
         raise ScenarioError(source, "description", description, "a string")
@@ -447,7 +452,7 @@ def load_scenario(
 
     resolved = dict(document)
     resolved.update(
-        name=name,
+        name=scenario_name,
         stop_time=stop,
         step=step,
         output_interval=interval,
@@ -459,7 +464,7 @@ def load_scenario(
     resolved["controller"]["name"] = controller_id
     return Scenario(
         source=source,
-        name=name,
+        name=scenario_name,
         description=description,
         stop_time=stop,
         step=step,
