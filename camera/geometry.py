@@ -29,9 +29,15 @@ def rotation_table(alpha: float, beta: float) -> np.ndarray:
     Returns
     -------
     numpy.ndarray, shape (3, 3)
+
+    Notes
+    -----
+    The printed (3.17) has ``cos(alpha)`` as element (3, 3); the product of its two
+    rotations is ``cos(alpha) cos(beta)`` (the thesis's (3.18) uses only the first two
+    columns, so the typo does not matter there; the table normal, column 3, needs it).
     """
     ca, sa, cb, sb = math.cos(alpha), math.sin(alpha), math.cos(beta), math.sin(beta)
-    return np.array([[ca, sa * sb, sa * cb], [0.0, cb, -sb], [-sa, ca * sb, ca]])  # (3.17)
+    return np.array([[ca, sa * sb, sa * cb], [0.0, cb, -sb], [-sa, ca * sb, ca * cb]])  # (3.17)
 
 
 class CameraGeometry:
