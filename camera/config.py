@@ -1,8 +1,9 @@
 """All camera parameters in one place, and the calibrated camera built from them.
 
-The defaults are the camera documented in docs/camera.md: 640 x 480 px, 1600 px focal
-length, 0.6 m above the ball plane, so one pixel is 0.375 mm there and the image covers
-+-0.12 m x +-0.09 m; a ball of 15 mm diameter (20 px radius).
+The defaults are the camera documented in docs/camera.md: 640 x 480 px, 1200 px focal
+length, 0.6 m above the ball plane, so one pixel is 0.5 mm there and the image covers
++-0.16 m x +-0.12 m (the pattern of +-7.5 cm stays in view with table and camera inclined
+by 1.5 deg each); a ball of 15 mm diameter (15 px radius).
 """
 
 from __future__ import annotations
@@ -61,14 +62,14 @@ class CameraParameters:
     alpha: float = 0.0
     beta: float = 0.0
     l: float = 0.5
-    focal_px: float = 1600.0
+    focal_px: float = 1200.0
     width: int = 640
     height: int = 480
     camera_height: float = 0.6
     k1: float = -0.1
     ball_radius: float = 0.0075
     pattern_error: float = 0.00025
-    roi_size: int = 72
+    roi_size: int = 64
 
     def geometry(self) -> CameraGeometry:
         """The true camera."""

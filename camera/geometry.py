@@ -79,7 +79,7 @@ class CameraGeometry:
         self,
         width: int = 640,
         height: int = 480,
-        focal_px: float = 1600.0,
+        focal_px: float = 1200.0,
         camera_height: float = 0.6,
         l: float = 0.5,
         theta: float = 0.0,

@@ -51,7 +51,7 @@ class ImageSensor:
         height: int = 480,
         noise_grey: float = 2.0,
         blur_px: float = 1.0,
-        roi_size: int = 72,
+        roi_size: int = 64,
         seed: int = 1,
     ) -> None:
         if noise_grey < 0.0 or blur_px < 0.0 or roi_size < 8:

@@ -43,10 +43,10 @@ def run(model: CameraModel, h: float, stop: float, scene) -> np.ndarray:
 
 # -- geometry --------------------------------------------------------------------------
 def test_untilted_projection_scale_and_axes():
-    geometry = CameraGeometry()  # 1600 px at 0.6 m: 0.375 mm per px in the ball plane
-    u, v, depth = geometry.project(0.12, 0.0, L)
+    geometry = CameraGeometry()  # 1200 px at 0.6 m: 0.5 mm per px in the ball plane
+    u, v, depth = geometry.project(0.16, 0.0, L)
     assert u == pytest.approx(639.5) and v == pytest.approx(239.5) and depth == pytest.approx(0.6)
-    u, v, _ = geometry.project(0.0, 0.09, L)
+    u, v, _ = geometry.project(0.0, 0.12, L)
     assert u == pytest.approx(319.5) and v == pytest.approx(-0.5)  # +Y is up in the image
 
 
@@ -54,7 +54,7 @@ def test_tilted_camera_moves_the_nadir_by_f_tan_inclination():
     for theta, gamma in ((1.0 * DEG, 0.0), (0.0, -2.0 * DEG)):
         u, v, _ = CameraGeometry(theta=theta, gamma=gamma).project(0.0, 0.0, L)
         shift = math.hypot(u - 319.5, v - 239.5)
-        assert shift == pytest.approx(1600.0 * math.tan(abs(theta + gamma)), rel=1e-9)
+        assert shift == pytest.approx(1200.0 * math.tan(abs(theta + gamma)), rel=1e-9)
 
 
 def test_project_points_matches_project():
@@ -100,20 +100,20 @@ def test_detection_is_sub_pixel_on_noisy_blurred_frames():
     errors = []
     for _ in range(300):
         u, v = rng.uniform(100.0, 500.0), rng.uniform(100.0, 380.0)
-        x0 = round(u) - 36 + int(rng.integers(-8, 9))
-        y0 = round(v) - 36 + int(rng.integers(-8, 9))
-        roi = sensor.render_ball(u, v, 20.0, x0, y0, tuple(rng.integers(0, 256, 2)))
+        x0 = round(u) - 32 + int(rng.integers(-8, 9))
+        y0 = round(v) - 32 + int(rng.integers(-8, 9))
+        roi = sensor.render_ball(u, v, 15.0, x0, y0, tuple(rng.integers(0, 256, 2)))
         cu, cv, mass = sensor.centroid(roi)
-        assert mass == pytest.approx(sensor.expected_mass(20.0), rel=0.05)
+        assert mass == pytest.approx(sensor.expected_mass(15.0), rel=0.05)
         errors.append((x0 + cu - u, y0 + cv - v))
     errors = np.array(errors)
-    assert np.sqrt(np.mean(errors**2)) < 0.05  # px (0.375 mm per px: < 20 um)
+    assert np.sqrt(np.mean(errors**2)) < 0.05  # px (0.5 mm per px: < 25 um)
     assert np.max(np.abs(errors)) < 0.15
 
 
 def test_empty_roi_has_no_centroid():
     sensor = ImageSensor()
-    roi = sensor.render_ball(500.0, 400.0, 20.0, 0, 0, (0, 0))
+    roi = sensor.render_ball(500.0, 400.0, 15.0, 0, 0, (0, 0))
     assert sensor.centroid(roi)[2] == 0.0
 
 
@@ -166,7 +166,7 @@ def test_translation_5_6_makes_angles_relative_to_gravity():
     model, calibration = build_camera(CameraParameters(mode="geometric", noise_px=0.0, **inclined))
     # (5.6)/(5.7): the ball perpendicular to the table is seen l sin(alpha) away.
     shift = math.hypot(calibration.u_p - calibration.u_b, calibration.v_p - calibration.v_b)
-    expected = L * math.hypot(math.sin(1.0 * DEG), math.sin(0.8 * DEG)) / 0.000375
+    expected = L * math.hypot(math.sin(1.0 * DEG), math.sin(0.8 * DEG)) / 0.0005
     assert shift == pytest.approx(expected, rel=0.02)
     model.step(0.0, 0.008, *ball(0.0, 0.0), 0.0, 0.0)
     assert abs(model.psi) < 0.01 * DEG and abs(model.vartheta) < 0.01 * DEG
