@@ -47,7 +47,8 @@ def pattern_coordinates() -> tuple[np.ndarray, np.ndarray]:
     X, Y : numpy.ndarray, shape (49,)
         [m]; row by row from ``Y = +0.075``, ``X`` increasing within a row.
     """
-    steps = (np.arange(PATTERN_COLUMNS) - PATTERN_COLUMNS // 2) * PATTERN_PITCH
+    # Rounded to 0.1 mm so the printed table shows -0.075, not -0.07500000000000001.
+    steps = np.round((np.arange(PATTERN_COLUMNS) - PATTERN_COLUMNS // 2) * PATTERN_PITCH, 4)
     Y, X = np.meshgrid(-steps, steps, indexing="ij")
     return X.ravel(), Y.ravel()
 
