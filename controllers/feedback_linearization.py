@@ -50,10 +50,11 @@ V_R = 1.0
 #: Proportional and integral adaptation weights T-bar and T of (4.102)/(4.104), 4.2.2.5.
 T_BAR_DIAG = (2e4, 2e4, 2e4, 2e4)
 T_DIAG = (3e4, 3e4, 3e4, 3e4)
-#: Factor on T-bar and T in the FMU: with the thesis's rates (factor 1) the camera's
-#: 8 ms sampling + 8 ms delay lose the pendulum on the 2 rad/s circle (y axis, ~32 s);
-#: 0.1 holds it (docs/reproduction/nonlinear_adaptive.md).
-ADAPTATION_SCALE = 0.1
+#: Factor on T-bar and T in the FMU.  With the thesis's rates (factor 1) the pendulum is
+#: lost on the 2 rad/s circle (y axis: at ~33 s with the camera, ~36 s even with ideal
+#: measurements); 0.3 is the largest factor tried that holds with the camera's 8 ms
+#: sampling + 8 ms delay, 0.2 leaves a margin (docs/reproduction/nonlinear_adaptive.md).
+ADAPTATION_SCALE = 0.2
 
 #: Below this |angle| [rad] sin(a)/a is evaluated by its series (exact to double precision).
 _SINC_SERIES_LIMIT = 1e-4

@@ -47,7 +47,7 @@ class FeedbackLinearizationMrac(ControllerSlave):
             ADAPTATION_SCALE,
             "1",
             "factor on T-bar and T; 1 is the thesis, which loses the pendulum on the "
-            "2 rad/s circle with the camera delay",
+            "2 rad/s circle",
             minimum=0.0,
             maximum=10.0,
         ),

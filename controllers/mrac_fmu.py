@@ -18,9 +18,7 @@ class Mrac(ControllerSlave):
     )
     parameters = (
         *matrix_parameter("K_psi_x", (1, 4), "", "initial gain of the x axis, printed (4.72)"),
-        *matrix_parameter(
-            "K_vartheta_y", (1, 4), "", "initial gain of the y axis, printed (4.76)"
-        ),
+        *matrix_parameter("K_vartheta_y", (1, 4), "", "initial gain of the y axis, printed (4.76)"),
         *matrix_parameter("P", (4, 4), "", "Lyapunov matrix (4.26)/(4.67), Q = I"),
         *matrix_parameter("gamma", (1, 4), "", "adaptation rates [gamma_1..gamma_4] (4.68)"),
         Variable(

@@ -25,9 +25,7 @@ class MracTracking(ControllerSlave):
         *matrix_parameter("K_psi", (1, 2), "", "initial pendulum gain of the x axis (4.81)"),
         _initial("K_r_x", "reference gain of the x axis"),
         *matrix_parameter("K_y", (1, 2), "", "initial cart gain of the y axis (4.89)"),
-        *matrix_parameter(
-            "K_vartheta", (1, 2), "", "initial pendulum gain of the y axis (4.89)"
-        ),
+        *matrix_parameter("K_vartheta", (1, 2), "", "initial pendulum gain of the y axis (4.89)"),
         _initial("K_r_y", "reference gain of the y axis"),
         *matrix_parameter("P", (2, 2), "", "Lyapunov matrix (4.26)/(4.84), Q = I"),
         *matrix_parameter(
