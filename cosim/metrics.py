@@ -72,3 +72,58 @@ def compute_metrics(columns: dict[str, np.ndarray], window_start: float) -> dict
     return {
         key: (None if isinstance(v, float) and math.isnan(v) else v) for key, v in metrics.items()
     }
+
+
+#: Bands for the settling times of the comparison table: 2 % of the initial angle
+#: (4.2.1.5 starts from 1.72 deg) and 1 mm for the cart.
+ANGLE_BAND_FRACTION = 0.02
+CART_BAND = 0.001
+
+
+def _settling_time(time: np.ndarray, error: np.ndarray, band: float) -> float | None:
+    """Last time |error| leaves the band (None if it is still outside at the end)."""
+    outside = np.flatnonzero(np.abs(error) > band)
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == error.size - 1:
+        return None
+    return float(time[outside[-1] + 1])
+
+
+def comparison_metrics(columns: dict[str, np.ndarray], window_start: float) -> dict:
+    """The per-controller figures of the thesis's comparisons (4.2.1.5, 4.2.2.5).
+
+    Returns
+    -------
+    dict
+        ``overshoot_<angle>_deg``: largest excursion past zero opposite to the initial
+        angle; ``settling_<signal>_s``: last time outside the band (2 % of the initial
+        angle, 1 mm for the cart); ``max_abs_x_mm``, ``max_abs_y_mm``; peak voltages; RMS
+        tracking errors (whole run and from ``window_start``).
+    """
+    time = columns["time"]
+    base = compute_metrics(columns, window_start)
+    table = {
+        "max_abs_psi_deg": base["max_abs_psi_deg"],
+        "max_abs_vartheta_deg": base["max_abs_vartheta_deg"],
+    }
+    for angle in ("psi", "vartheta"):
+        values = columns[f"plant.{angle}"]
+        initial = values[0] if values.size else 0.0
+        sign = 1.0 if initial >= 0 else -1.0
+        table[f"overshoot_{angle}_deg"] = float(max(0.0, -np.min(sign * values))) * DEG
+        band = ANGLE_BAND_FRACTION * abs(initial) if initial else ANGLE_BAND_FRACTION * 1e-2
+        table[f"settling_{angle}_s"] = _settling_time(time, values, band)
+    for axis in ("x", "y"):
+        error = columns[f"plant.{axis}"] - columns[f"reference.r_{axis}"]
+        table[f"max_abs_{axis}_mm"] = 1e3 * float(np.max(np.abs(columns[f"plant.{axis}"])))
+        table[f"settling_{axis}_s"] = _settling_time(time, error, CART_BAND)
+    table["max_abs_V_x"] = base["max_abs_V_x"]
+    table["max_abs_V_y"] = base["max_abs_V_y"]
+    table["rms_tracking_error_mm"] = 1e3 * base["rms_tracking_error_m"]
+    table["rms_tracking_error_window_mm"] = (
+        None
+        if base["rms_tracking_error_window_m"] is None
+        else 1e3 * base["rms_tracking_error_window_m"]
+    )
+    return table

@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +61,27 @@ def write_mat(path: Path, columns: dict[str, np.ndarray]) -> None:
     savemat(path, content, long_field_names=True, do_compression=True)
 
 
+@contextmanager
+def atomic_folder(out_dir: Path, marker_text: str = "written by cosim\n"):
+    """Yield a fresh staging folder beside ``out_dir``; swap it in when the block succeeds.
+
+    On any exception (Ctrl-C included) the staging folder is removed and ``out_dir`` is
+    left as it was.
+    """
+    out_dir = Path(out_dir)
+    check_destination(out_dir)
+    parent = out_dir.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
+    try:
+        (staging / MARKER).write_text(marker_text)
+        yield staging
+        _swap_in(staging, out_dir)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
 def write_run(
     out_dir: Path,
     columns: dict[str, np.ndarray],
@@ -74,13 +96,7 @@ def write_run(
     plotter : callable, optional
         ``plotter(folder)`` draws the PNG plots into the new folder before the swap.
     """
-    out_dir = Path(out_dir)
-    check_destination(out_dir)
-    parent = out_dir.parent
-    parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
-    try:
-        (staging / MARKER).write_text("written by cosim run\n")
+    with atomic_folder(out_dir, "written by cosim run\n") as staging:
         write_csv(staging / "results.csv", columns)
         write_mat(staging / "results.mat", columns)
         (staging / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
@@ -89,11 +105,7 @@ def write_run(
         )
         if plotter is not None:
             plotter(staging)
-        _swap_in(staging, out_dir)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return out_dir
+    return Path(out_dir)
 
 
 def _swap_in(staging: Path, out_dir: Path) -> None:

@@ -1,0 +1,66 @@
+"""``cosim compare SCENARIO``: run several controllers and overlay them as in the thesis."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from cosim.cli import EXIT_BAD_INPUT
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "compare",
+        help="run several controllers on a scenario and compare them (table + plots)",
+        description=(
+            "Run the controllers (default: all designed for the scenario's problem) on the "
+            "scenario, in parallel processes, overlay them in the thesis's figure layout "
+            "(angles, x, y, control signals, xy path against the reference) and print and "
+            "write a table of metrics per controller: max angles, overshoot, settling time, "
+            "peak voltages, RMS tracking error."
+        ),
+    )
+    parser.add_argument("scenario", type=Path, help="scenario YAML file")
+    parser.add_argument(
+        "--controllers", metavar="A,B,...", help="comma-separated controller ids (see `cosim list`)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="output folder (default: results/compare-<scenario name>)",
+    )
+    parser.add_argument(
+        "--jobs", type=int, metavar="N", help="parallel processes (default: the number of cores)"
+    )
+    parser.set_defaults(main=main)
+
+
+def main(args) -> int:
+    from cosim.compare import compare, format_table, write_comparison
+    from cosim.results import OutputError, check_destination
+    from cosim.scenario import ScenarioError
+
+    controllers = None
+    if args.controllers:
+        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    started = time.perf_counter()
+    try:
+        if args.out is not None:
+            check_destination(args.out)
+        if args.jobs is not None and args.jobs < 1:
+            raise ScenarioError("command line", "--jobs", args.jobs, "a whole number >= 1")
+        scenario, runs = compare(args.scenario, controllers, workers=args.jobs)
+        out = args.out or Path("results") / f"compare-{scenario.name}"
+        write_comparison(out, scenario, runs)
+    except (ScenarioError, OutputError) as error:
+        print(f"cosim compare: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"{scenario.name}: {len(runs)} controllers in {time.perf_counter() - started:.1f} s")
+    print(format_table(runs))
+    for run in runs:
+        if run.metrics["stop_reason"]:
+            print(f"  {run.controller}: {run.metrics['stop_reason']}", file=sys.stderr)
+    print(f"results in {out}/")
+    return 0
