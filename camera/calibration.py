@@ -119,6 +119,7 @@ def calibrate(
     ball_radius: float = 0.0075,
     pattern_error: float = 0.0,
     seed: int = 1,
+    translate: bool = True,
 ) -> Calibration:
     """Run the calibration of 5.1 on frames rendered by ``sensor`` through ``geometry``.
 
@@ -136,6 +137,10 @@ def calibrate(
         Standard deviation of the printed circle positions, each coordinate [m].
     seed : int
         Seed of the print error.
+    translate : bool
+        Apply the translation (5.6)/(5.7). Without it (the calibration of [Bro06], which
+        assumes the optical axis parallel to gravity) the pendulum perpendicular to an
+        inclined table reads zero instead of the pendulum parallel to gravity.
 
     Returns
     -------
@@ -164,6 +169,8 @@ def calibrate(
     u_b, v_b = _detect_ball(
         geometry, sensor, ball_radius, _ball_position(l, table, False), _GRAVITY_OFFSET
     )
+    if not translate:
+        u_b, v_b = u_p, v_p
     U = u - u_p + u_b  # (5.6)
     V = v - v_p + v_b  # (5.7)
     homography, _ = cv2.findHomography(np.column_stack([U, V]), np.column_stack([X, Y]), 0)

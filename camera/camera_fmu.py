@@ -86,6 +86,15 @@ class Camera(ModelSlave):
         _parameter("ball_radius", "m", "ball radius", minimum=1e-4, maximum=0.1),
         _parameter("pattern_error", "m", "print error std of the pattern", minimum=0.0),
         _parameter("roi_size", "px", "side of the region of interest", minimum=8.0),
+        Variable(
+            "translate",
+            "parameter",
+            1.0,
+            "1",
+            "1: calibrate with the translation (5.6)/(5.7); 0: without it ([Bro06])",
+            minimum=0.0,
+            maximum=1.0,
+        ),
     )
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -95,6 +104,7 @@ class Camera(ModelSlave):
         values = {field.name: getattr(self, field.name) for field in fields(CameraParameters)}
         for name in ("seed", "width", "height", "roi_size"):
             values[name] = round(values[name])
+        values["translate"] = values["translate"] >= 0.5
         try:
             self.model, calibration = build_camera(
                 CameraParameters(**values), getattr(self, "_start_time", 0.0)

@@ -47,6 +47,9 @@ class CameraParameters:
         Print error of the calibration pattern, std of each coordinate [m].
     roi_size : int
         Side of the region of interest [px].
+    translate : bool
+        Apply the translation (5.6)/(5.7) in the calibration (thesis 5.1; off only to show
+        what it is for).
     """
 
     period: float = 0.008
@@ -70,6 +73,7 @@ class CameraParameters:
     ball_radius: float = 0.0075
     pattern_error: float = 0.00025
     roi_size: int = 64
+    translate: bool = True
 
     def geometry(self) -> CameraGeometry:
         """The true camera."""
@@ -116,6 +120,7 @@ def build_camera(
         ball_radius=parameters.ball_radius,
         pattern_error=parameters.pattern_error,
         seed=parameters.seed,
+        translate=parameters.translate,
     )
     model = CameraModel(
         geometry,
