@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -28,7 +29,9 @@ from controllers.state_feedback import (
     design_state_feedback_tracking,
     lqr_gain,
 )
+from cosim.run import run_scenario
 from plant.model import PendulumModel, PendulumParameters
+from tests.conftest import SCENARIOS
 
 #: (4.47) as printed: K = -[...].
 K_PRINTED = -np.array(
@@ -259,3 +262,54 @@ def test_robust_tracking_follows_the_circle_on_the_nonlinear_plant():
     time, states, refs = camera_loop(law, 25.0, circle)
     error = np.hypot(*(states[last][:, [2, 6]] - refs[last]).T)
     assert np.sqrt(np.mean(error**2)) > 0.02
+
+
+# -- closed loops through the FMUs (master, camera in image mode, nonlinear plant) -----------
+
+
+@functools.cache
+def fmu_run(scenario: str, controller: str):
+    """One run of a shipped scenario with ``controller``, shared by the tests below."""
+    return run_scenario(SCENARIOS / f"{scenario}.yaml", controller=controller, write=False)
+
+
+def test_state_feedback_regulation_through_the_fmus():
+    result = fmu_run("regulation", "state_feedback")
+    columns = result.columns
+    last = columns["time"] >= columns["time"][-1] - 5.0
+    assert not result.metrics["fell"]
+    for angle in ("plant.psi", "plant.vartheta"):
+        assert math.degrees(np.sqrt(np.mean(columns[angle][last] ** 2))) < 0.1
+    for position in ("plant.x", "plant.y"):
+        assert np.abs(columns[position][last]).max() < 2e-3
+    assert result.metrics["max_abs_psi_deg"] < 5.0
+
+
+def test_state_feedback_holds_the_pendulum_on_circle_ramp():
+    result = fmu_run("circle_ramp", "state_feedback")
+    assert not result.metrics["fell"]
+    assert result.columns["time"][-1] == pytest.approx(120.0)
+
+
+def circle_error(result) -> tuple[np.ndarray, np.ndarray]:
+    """Time and distance of the cart from the reference [s, m]."""
+    c = result.columns
+    return c["time"], np.hypot(c["plant.x"] - c["reference.r_x"], c["plant.y"] - c["reference.r_y"])
+
+
+def test_robust_tracking_follows_the_circle_through_the_fmus():
+    result = fmu_run("circle_ramp", "robust_tracking")
+    assert not result.metrics["fell"]
+    time, error = circle_error(result)
+    assert time[-1] == pytest.approx(120.0)
+    assert np.sqrt(np.mean(error[time > 60.0] ** 2)) < 1e-3
+
+
+def test_state_feedback_tracking_reaches_the_ramp_end_but_lags_on_the_circle():
+    result = fmu_run("circle_ramp", "state_feedback_tracking")
+    assert not result.metrics["fell"]
+    time, error = circle_error(result)
+    # K_r gives unit DC gain: at the end of the ramp the cart stands at (R, 0) = (0.05, 0).
+    assert error[(time > 25.0) & (time < 30.0)].max() < 2e-3
+    # On the circle at 2 rad/s it cannot follow (4.2.2.5): centimetres of error.
+    assert np.sqrt(np.mean(error[time > 60.0] ** 2)) > 0.02
