@@ -1,0 +1,256 @@
+"""Direct-call baseline: the closed loop of a scenario in one Python loop, without FMI.
+
+The four pure models are the very objects the FMU shells run: each shell class
+(``Pendulum3D``, ``Camera``, the controller's, ``Reference``) is instantiated in this
+process, receives the same start values as under the master (the build's baked gains,
+then the scenario's values, :func:`cosim.run.system_instances`) and initialises itself
+with its own ``exit_initialization_mode``.  The loop then calls the pure models directly:
+``PendulumModel.step``, ``CameraModel.step``, the control law's ``step`` and
+:func:`controllers.reference.reference`, wired as :data:`cosim.run.CONNECTIONS` in the
+Gauss-Seidel order :data:`cosim.run.ORDER` with the master's multi-rate semantics
+(``cosim/master.py``): the camera steps every ``period`` with ``step(t, period, ...)`` and
+its outputs become visible to the controller at ``t + period``; the controller sees the
+measurements, cart position and reference at ``t``; the plant integrates ``[t, t + h]``
+with the new voltages; the reference moves to ``t + h`` last.
+
+So the difference between this loop and the FMU run is exactly the FMI coupling (the
+C++-to-Python bridge, the ctypes calls and the master's bookkeeping); the trajectories
+agree to the last bit (``tests/test_direct.py``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time as wall_clock
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim.build import baked_parameters, default_fmu_dir, fmu_specs
+from cosim.metrics import compute_metrics, default_window_start
+from cosim.run import ORDER, system_instances
+from cosim.scenario import Scenario, load_scenario
+
+#: Recorded columns, a subset of the FMU run's with the same names.
+COLUMNS = (
+    "time",
+    "plant.psi",
+    "plant.psi_dot",
+    "plant.x",
+    "plant.x_dot",
+    "plant.vartheta",
+    "plant.vartheta_dot",
+    "plant.y",
+    "plant.y_dot",
+    "plant.ball_X",
+    "plant.ball_Y",
+    "plant.ball_Z",
+    "camera.psi",
+    "camera.vartheta",
+    "camera.u",
+    "camera.v",
+    "controller.V_x",
+    "controller.V_y",
+    "reference.r_x",
+    "reference.r_y",
+)
+
+
+@dataclass
+class DirectResult:
+    """Outcome of :func:`run_direct`.
+
+    Attributes
+    ----------
+    columns : dict
+        :data:`COLUMNS` -> 1-D array, one entry per recorded instant (SI units).
+    metrics : dict
+        The closed-loop metrics of :func:`cosim.metrics.compute_metrics` plus ``fell``,
+        ``steps``, ``simulated_time_s``, ``wall_time_s`` (the loop) and ``realtime_factor``.
+    profile : dict or None
+        With ``profile=True``: seconds spent in each model's calls and in the loop itself
+        (``master``), the same split as :class:`cosim.master.MasterResult` ``profile``.
+    """
+
+    columns: dict[str, np.ndarray]
+    metrics: dict
+    profile: dict[str, float] | None
+
+
+def initialised_shells(scenario: Scenario, start_time: float = 0.0) -> dict:
+    """The four FMU shell objects, given their start values and initialised, without FMI.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A loaded scenario whose components are all our own FMUs.
+    start_time : float
+        [s].
+
+    Returns
+    -------
+    dict
+        Instance name (``plant``, ``camera``, ``controller``, ``reference``) -> the shell
+        after ``exit_initialization_mode``; its pure model is ``.model``, ``.law`` or
+        ``.parameters``.
+    """
+    specs = fmu_specs()
+    fmu_dir = default_fmu_dir()
+    paths = {identifier: fmu_dir / f"{identifier}.fmu" for identifier in specs}
+    shells = {}
+    for instance in system_instances(scenario, paths):
+        component = scenario.components[instance.name]
+        if component.fmu is not None:
+            raise ValueError(f"{instance.name}: the direct baseline runs only our own models")
+        spec = specs[component.model_identifier]
+        module = importlib.import_module(
+            Path(spec.script).with_suffix("").as_posix().replace("/", ".")
+        )
+        shell = getattr(module, spec.model_identifier)(instance_name=instance.name)
+        setters = {variable.name: variable.setter for variable in shell.vars.values()}
+        for name, value in {**baked_parameters(spec), **instance.start_values}.items():
+            setters[name](value)
+        shell.setup_experiment(start_time, scenario.stop_time, None)
+        shell.enter_initialization_mode()
+        shell.exit_initialization_mode()
+        shells[instance.name] = shell
+    return shells
+
+
+def run_direct(
+    scenario: Path | str | dict | Scenario,
+    *,
+    controller: str | None = None,
+    stop_time: float | None = None,
+    profile: bool = False,
+) -> DirectResult:
+    """Run a scenario's closed loop by direct calls of the pure models.
+
+    Parameters
+    ----------
+    scenario : path, dict or Scenario
+        As for :func:`cosim.run.run_scenario`; the algorithm must be Gauss-Seidel.
+    controller, stop_time : optional
+        Overrides (as ``--controller``, ``--stop-time``).
+    profile : bool
+        Time each model's calls separately (adds a little overhead).
+
+    Returns
+    -------
+    DirectResult
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario, controller=controller, stop_time=stop_time)
+    if scenario.algorithm != "gauss-seidel":
+        raise ValueError("the direct baseline implements the Gauss-Seidel master only")
+    assert ORDER == ("camera", "controller", "plant", "reference"), "loop below hard-wires it"
+    shells = initialised_shells(scenario)
+    h = scenario.step
+    n_steps = round(scenario.stop_time / h)
+    camera_every = round(shells["camera"].period / h)
+    record_every = round(scenario.output_interval / h)
+    columns, wall_time, steps, fall_time, timers = _loop(
+        shells, h, n_steps, camera_every, record_every, scenario.fall_limit, profile
+    )
+    window_start = scenario.window_start
+    if window_start is None:
+        window_start = default_window_start(scenario.stop_time, scenario.problem)
+    metrics = {
+        "scenario": scenario.name,
+        "controller": scenario.controller_id,
+        "fell": fall_time is not None,
+        "fall_time_s": fall_time,
+        "simulated_time_s": steps * h,
+        "steps": steps,
+        **compute_metrics(columns, window_start),
+        "wall_time_s": wall_time,
+        "realtime_factor": steps * h / wall_time if wall_time > 0 else math.inf,
+    }
+    profile_result = None
+    if profile:
+        profile_result = dict(timers)
+        profile_result["master"] = wall_time - sum(timers.values())
+    return DirectResult(columns, metrics, profile_result)
+
+
+def _timed(function, timers: dict[str, float], name: str):
+    """``function`` wrapped to add its wall time to ``timers[name]``."""
+    clock = wall_clock.perf_counter
+
+    def timed(*args):
+        began = clock()
+        result = function(*args)
+        timers[name] += clock() - began
+        return result
+
+    return timed
+
+
+def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
+    """The Gauss-Seidel multi-rate loop of cosim/master.py on the pure models."""
+    from controllers.reference import reference
+
+    plant_model, camera_model = shells["plant"].model, shells["camera"].model
+    reference_parameters = shells["reference"].parameters
+    plant_state = plant_model.state  # updated in place by PendulumModel.step
+    # Bound once: the loop below runs 1000 times per simulated second.
+    camera_step, law_step = camera_model.step, shells["controller"].law.step
+    plant_step, ball_position = plant_model.step, plant_model.ball_position
+    timers = {name: 0.0 for name in ORDER}
+    if profile:
+        camera_step = _timed(camera_step, timers, "camera")
+        law_step = _timed(law_step, timers, "controller")
+        plant_step = _timed(plant_step, timers, "plant")
+        ball_position = _timed(ball_position, timers, "plant")
+        reference = _timed(reference, timers, "reference")
+    camera_period = camera_every * h
+
+    records = np.full(((n_steps // record_every) + 1, len(COLUMNS)), np.nan)
+    row = 0
+    # Outputs after initialisation, valid at t = 0 (the master reads them before the loop).
+    psi, psi_dot, x, x_dot, vartheta, vartheta_dot, y, y_dot = plant_state
+    ball_X, ball_Y, ball_Z = ball_position()
+    m_psi, m_vartheta, m_u, m_v = (
+        camera_model.psi,
+        camera_model.vartheta,
+        camera_model.u,
+        camera_model.v,
+    )
+    V_x = V_y = 0.0  # the controller shells' start values
+    r_x, r_y = reference(0.0, reference_parameters)
+    fall_time = None
+    steps = 0
+    started = wall_clock.perf_counter()
+    for k in range(n_steps + 1):
+        t = k * h
+        camera_due = k % camera_every == 0
+        if camera_due:  # the camera's previous doStep(t - H, H) becomes visible at t
+            m_psi, m_vartheta = camera_model.psi, camera_model.vartheta
+            m_u, m_v = camera_model.u, camera_model.v
+        if k % record_every == 0:
+            psi, psi_dot, x, x_dot, vartheta, vartheta_dot, y, y_dot = plant_state
+            records[row] = (
+                t, psi, psi_dot, x, x_dot, vartheta, vartheta_dot, y, y_dot,
+                ball_X, ball_Y, ball_Z,
+                m_psi, m_vartheta, m_u, m_v,
+                V_x, V_y, r_x, r_y,
+            )  # fmt: skip
+            row += 1
+            if not abs(psi) <= fall_limit or not abs(vartheta) <= fall_limit:  # NaN too
+                fall_time = t
+                break
+        if k == n_steps:
+            break
+        if camera_due:
+            camera_step(t, camera_period, ball_X, ball_Y, ball_Z, plant_state[2], plant_state[6])
+        V_x, V_y = law_step(m_psi, m_vartheta, plant_state[2], plant_state[6], r_x, r_y, h)
+        plant_step(V_x, V_y, h)
+        ball_X, ball_Y, ball_Z = ball_position()
+        r_x, r_y = reference(t + h, reference_parameters)
+        steps = k + 1
+    wall_time = wall_clock.perf_counter() - started
+    used = records[:row]
+    columns = {name: used[:, j].copy() for j, name in enumerate(COLUMNS)}
+    return columns, wall_time, steps, fall_time, timers
