@@ -147,13 +147,10 @@ def axis_gain(L: np.ndarray, axis: int) -> np.ndarray:
     L = np.asarray(L, dtype=float)
     if L.shape != (8, 4):
         raise ValueError(f"L must have shape (8, 4), got {L.shape}")
-    rows, columns = slice(4 * axis, 4 * axis + 4), slice(2 * axis, 2 * axis + 2)
-    coupling = L.copy()
-    coupling[rows, columns] = 0.0
-    coupling[slice(4 - 4 * axis, 8 - 4 * axis), slice(2 - 2 * axis, 4 - 2 * axis)] = 0.0
-    if np.max(np.abs(coupling)) > 1e-9 * max(1.0, float(np.max(np.abs(L)))):
+    coupling = max(np.abs(L[:4, 2:]).max(), np.abs(L[4:, :2]).max())
+    if coupling > 1e-9 * max(1.0, float(np.abs(L).max())):
         raise ValueError("L couples the x and y axes; the axis estimators cannot represent it")
-    return L[rows, columns]
+    return L[4 * axis : 4 * axis + 4, 2 * axis : 2 * axis + 2]
 
 
 def axis_estimators(
