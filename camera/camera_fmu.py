@@ -97,6 +97,8 @@ class Camera(ModelSlave):
         ),
     )
 
+    _start_time = 0.0  # until setup_experiment says otherwise
+
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = start_time or 0.0
 
@@ -106,9 +108,7 @@ class Camera(ModelSlave):
             values[name] = round(values[name])
         values["translate"] = values["translate"] >= 0.5
         try:
-            self.model, calibration = build_camera(
-                CameraParameters(**values), getattr(self, "_start_time", 0.0)
-            )
+            self.model, calibration = build_camera(CameraParameters(**values), self._start_time)
         except ValueError as error:
             self.log(f"camera set-up failed: {error}", Fmi2Status.error)
             raise

@@ -168,6 +168,8 @@ class CameraModel:
         offset = self._offsets[row]
         minimum_mass = _MIN_MASS_FRACTION * sensor.expected_mass(radius)
         margin = radius + sensor.spread_px
+        if not _inside(u, v, -margin, geometry.width, geometry.height):
+            return None  # no pixel of the ball on the sensor: skip rendering an empty frame
         size = sensor.roi_size
         # The ROI around the last detection; if the ball is cut by its border, once more
         # around what was seen; if nothing was seen, the whole frame.

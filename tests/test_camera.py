@@ -273,3 +273,25 @@ def test_image_mode_measures_a_regulation_like_trajectory_within_0_1_deg_rms():
     rms = np.sqrt(np.mean(errors**2, axis=0))
     assert np.all(rms < 0.1 * DEG)
     assert model.frames_lost == 0
+
+
+def test_a_jump_beyond_the_roi_is_reacquired_and_a_ball_cut_by_the_border_is_lost():
+    model = build_camera(CameraParameters())[0]
+    geometry = model.geometry
+    # Frame 0 upright, frame 1 five centimetres (100 px) away, frame 2 half out of the image.
+    edge_x = (geometry.width - 1 - geometry.c_u - 5.0) * geometry.metres_per_px
+    positions = (0.0, 0.05, edge_x)
+    for k, x in enumerate(positions):
+        model.step(k * 0.008, 0.008, *ball(0.0, 0.0, x=x), x, 0.0)
+        if k < 2:
+            assert model.psi == pytest.approx(0.0, abs=0.02 * DEG)
+            assert model.u == pytest.approx(geometry.project(x, 0.0, L)[0], abs=0.3)
+    assert model.frames_lost == 1
+
+
+def test_geometric_noise_has_the_requested_standard_deviation():
+    model = build_camera(CameraParameters(mode="geometric", noise_px=0.5))[0]
+    rows = run(model, 0.008, 8.0, lambda t: (*ball(0.0, 0.0), 0.0, 0.0))
+    u_true = model.geometry.project(*ball(0.0, 0.0))[0]
+    assert np.std(rows[:, 3]) == pytest.approx(0.5, rel=0.1)
+    assert np.mean(rows[:, 3]) == pytest.approx(u_true, abs=0.05)
