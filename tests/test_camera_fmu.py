@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
 from fmpy.model_description import read_model_description
+from fmpy.validation import validate_fmu
 
+from camera.config import CameraParameters, build_camera
 from cosim.build import build_spec, fmu_specs
 
 DEG = math.pi / 180.0
@@ -46,6 +51,7 @@ def _simulate(path, step: float, inputs, stop: float = 0.2, logger=None, **start
 
 
 def test_interface_has_the_contract_names(camera_fmu):
+    assert validate_fmu(str(camera_fmu)) == []
     description = read_model_description(camera_fmu)
     by_name = {variable.name: variable for variable in description.modelVariables}
     for name in ("ball_X", "ball_Y", "ball_Z", "x", "y"):
@@ -108,3 +114,38 @@ def test_lost_ball_is_logged_counted_and_held(camera_fmu):
     held = result[(result["time"] > 0.0555) & (result["time"] < 0.1115)]
     np.testing.assert_array_equal(held["psi"], held["psi"][0])
     assert result["psi"][-1] == pytest.approx(1.0 * DEG, abs=0.05 * DEG)
+
+
+FRESH_PROCESS_RUN = """
+import math, sys
+import fmpy
+psi = math.radians(1.5)
+rows = [(0.0, 0.5 * math.sin(psi), 0.0, 0.5 * math.cos(psi), 0.0, 0.0)]
+rows.append((1.0,) + rows[0][1:])
+names = ("time", "ball_X", "ball_Y", "ball_Z", "x", "y")
+import numpy as np
+inputs = np.array(rows, dtype=[(name, float) for name in names])
+result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.096, step_size=0.008, input=inputs)
+print(result["psi"][-1], result["u"][-1])
+print(sys.modules["camera.model"].__file__)  # imported by the FMU, not by this script
+"""
+
+
+def test_fmu_runs_its_bundled_camera_in_a_fresh_process(camera_fmu, tmp_path):
+    """Only in a fresh process does the FMU run the copy it carries (DESIGN.md section 7)."""
+    completed = subprocess.run(
+        [sys.executable, "-c", FRESH_PROCESS_RUN, str(camera_fmu)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+        check=True,
+    )
+    values, module_file = completed.stdout.strip().splitlines()[-2:]
+    psi, u = map(float, values.split())
+    model = build_camera(CameraParameters())[0]
+    ball = (L * math.sin(1.5 * DEG), 0.0, L * math.cos(1.5 * DEG), 0.0, 0.0)
+    for k in range(12):  # 96 ms
+        model.step(k * 0.008, 0.008, *ball)
+    assert (psi, u) == (model.psi, model.u)  # same code, same seed: the same numbers
+    assert "resources" in Path(module_file).parts
