@@ -31,6 +31,7 @@ from collections.abc import Sequence
 
 import control
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers.estimator import NOMINAL_PLANT, axis_estimators, design_estimator, rk4_transition
 from controllers.linear_model import NominalPlant
@@ -248,7 +249,7 @@ class LinearizedAxis:
         Feedback ``v = -K_v z`` added to the law (zeros: the caller supplies v).
     """
 
-    def __init__(self, tau: float, K: float, l: float, g: float, omega_n: float, K_v):
+    def __init__(self, tau: float, K: float, l: float, g: float, omega_n: float, K_v: ArrayLike):
         lambda_0, lambda_1, lambda_2, lambda_3 = itae_step_lambdas(omega_n)
         k_0, k_1, k_2, k_3 = (float(value) for value in K_v)
         # Constant parts of F (4.60) plus K_v, folded once.
@@ -297,7 +298,14 @@ class FeedbackLinearizationLaw:
         Model of the linearization and of the estimator.
     """
 
-    def __init__(self, K_v_x, K_v_y, L, omega_n=OMEGA_N_LINEARIZED, plant=NOMINAL_PLANT):
+    def __init__(
+        self,
+        K_v_x: ArrayLike,
+        K_v_y: ArrayLike,
+        L: ArrayLike,
+        omega_n: float = OMEGA_N_LINEARIZED,
+        plant: NominalPlant = NOMINAL_PLANT,
+    ):
         p = plant
         self._x_law = LinearizedAxis(
             p.tau_x, p.K_x, p.l, p.g, omega_n, np.ravel(np.asarray(K_v_x, dtype=float))
@@ -349,7 +357,7 @@ class OutputTrackingMrac:
         Diagonals of T-bar and T.
     """
 
-    def __init__(self, omega_m: float, T_bar, T):
+    def __init__(self, omega_m: float, T_bar: ArrayLike, T: ArrayLike):
         self._A_m, self._B_m = itae_ramp_matrices(omega_m)
         self._T_bar = tuple(float(value) for value in T_bar)
         self._T = tuple(float(value) for value in T)
@@ -416,12 +424,12 @@ class FeedbackLinearizationMracLaw:
 
     def __init__(
         self,
-        L,
-        omega_n=OMEGA_N_LINEARIZED,
-        omega_m=OMEGA_N_REFERENCE,
-        T_bar=T_BAR_DIAG,
-        T=T_DIAG,
-        plant=NOMINAL_PLANT,
+        L: ArrayLike,
+        omega_n: float = OMEGA_N_LINEARIZED,
+        omega_m: float = OMEGA_N_REFERENCE,
+        T_bar: ArrayLike = T_BAR_DIAG,
+        T: ArrayLike = T_DIAG,
+        plant: NominalPlant = NOMINAL_PLANT,
     ):
         p = plant
         T_bar = np.ravel(np.asarray(T_bar, dtype=float))

@@ -25,6 +25,7 @@ from collections.abc import Sequence
 import control
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from controllers.estimator import NOMINAL_PLANT, axis_estimators, design_estimator, rk4_transition
 from controllers.feedback_linearization import (
@@ -187,7 +188,7 @@ class MracAxis:
         Initial gain (4.72)/(4.76).
     """
 
-    def __init__(self, T, P, gamma, K_0):
+    def __init__(self, T: ArrayLike, P: ArrayLike, gamma: ArrayLike, K_0: ArrayLike):
         T_inv = np.linalg.inv(np.asarray(T, dtype=float))
         self._T_inv = tuple(tuple(float(v) for v in row) for row in T_inv)
         self._p = _floats(np.asarray(P, dtype=float)[:, 3], 4)
@@ -221,7 +222,7 @@ class MracAxis:
 class _EstimatedLaw:
     """Two axis laws fed by the two axis estimators of (4.48)."""
 
-    def __init__(self, L, plant: NominalPlant):
+    def __init__(self, L: ArrayLike, plant: NominalPlant):
         self._x_axis, self._y_axis = axis_estimators(L, plant)
 
     def _parts(self):
@@ -246,7 +247,15 @@ class MracLaw(_EstimatedLaw):
     plant : NominalPlant
     """
 
-    def __init__(self, K_psi_x, K_vartheta_y, P, gamma, L, plant=NOMINAL_PLANT):
+    def __init__(
+        self,
+        K_psi_x: ArrayLike,
+        K_vartheta_y: ArrayLike,
+        P: ArrayLike,
+        gamma: ArrayLike,
+        L: ArrayLike,
+        plant: NominalPlant = NOMINAL_PLANT,
+    ):
         super().__init__(L, plant)
         T_x, _ = canonical_transformation(plant.tau_x, plant.K_x, plant.l, plant.g)
         T_y, _ = canonical_transformation(plant.tau_y, plant.K_y, plant.l, plant.g)
@@ -287,7 +296,16 @@ class MracTrackingAxis:
         Reference model (4.82) [rad/s].
     """
 
-    def __init__(self, P, gamma_cart, gamma_angle, K_x, K_psi, K_r, omega_n):
+    def __init__(
+        self,
+        P: ArrayLike,
+        gamma_cart: ArrayLike,
+        gamma_angle: ArrayLike,
+        K_x: ArrayLike,
+        K_psi: ArrayLike,
+        K_r: float,
+        omega_n: float,
+    ):
         P = np.asarray(P, dtype=float)
         self._p12, self._p22 = float(P[0, 1]), float(P[1, 1])
         self._gamma_cart = _floats(gamma_cart, 3)
@@ -358,18 +376,18 @@ class MracTrackingLaw(_EstimatedLaw):
 
     def __init__(
         self,
-        K_x,
-        K_psi,
-        K_r_x,
-        K_y,
-        K_vartheta,
-        K_r_y,
-        P,
-        gamma_cart,
-        gamma_angle,
-        L,
-        omega_n=OMEGA_N_REFERENCE,
-        plant=NOMINAL_PLANT,
+        K_x: ArrayLike,
+        K_psi: ArrayLike,
+        K_r_x: float,
+        K_y: ArrayLike,
+        K_vartheta: ArrayLike,
+        K_r_y: float,
+        P: ArrayLike,
+        gamma_cart: ArrayLike,
+        gamma_angle: ArrayLike,
+        L: ArrayLike,
+        omega_n: float = OMEGA_N_REFERENCE,
+        plant: NominalPlant = NOMINAL_PLANT,
     ):
         super().__init__(L, plant)
         common = (P, gamma_cart, gamma_angle)

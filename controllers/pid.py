@@ -27,7 +27,10 @@ integrals with the forward Euler rule.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers.estimator import NOMINAL_PLANT, axis_estimators, design_estimator, rk4_transition
 from controllers.linear_model import NominalPlant
@@ -42,9 +45,9 @@ POSITION_GAINS = (-360.0, 0.0, -20.0)
 
 def design_pid(
     plant: NominalPlant = NOMINAL_PLANT,
-    compensator=COMPENSATOR,
-    angle_gains=ANGLE_GAINS,
-    position_gains=POSITION_GAINS,
+    compensator: Sequence[float] = COMPENSATOR,
+    angle_gains: Sequence[float] = ANGLE_GAINS,
+    position_gains: Sequence[float] = POSITION_GAINS,
 ) -> dict[str, float | np.ndarray]:
     """Parameters of the PID regulator 4.2.1.5 (given by the thesis, nothing to compute).
 
@@ -93,7 +96,7 @@ class PidAxis:
         ``K_P, K_D, K_I`` of each loop.
     """
 
-    def __init__(self, compensator, angle_gains, position_gains):
+    def __init__(self, compensator: ArrayLike, angle_gains: ArrayLike, position_gains: ArrayLike):
         self._F, self._G, (self._c0, self._c1) = compensator_matrices(*compensator)
         self._angle = tuple(float(v) for v in angle_gains)
         self._position = tuple(float(v) for v in position_gains)
@@ -154,7 +157,14 @@ class PidLaw:
     plant : NominalPlant
     """
 
-    def __init__(self, compensator, angle_gains, position_gains, L, plant=NOMINAL_PLANT):
+    def __init__(
+        self,
+        compensator: ArrayLike,
+        angle_gains: ArrayLike,
+        position_gains: ArrayLike,
+        L: ArrayLike,
+        plant: NominalPlant = NOMINAL_PLANT,
+    ):
         self._x_law = PidAxis(compensator, angle_gains, position_gains)
         self._y_law = PidAxis(compensator, angle_gains, position_gains)
         self._x_axis, self._y_axis = axis_estimators(L, plant)
