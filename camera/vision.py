@@ -58,7 +58,8 @@ class ImageSensor:
             raise ValueError("noise and blur must be >= 0 and the ROI at least 8 px")
         self.width, self.height, self.roi_size = int(width), int(height), int(roi_size)
         self.blur_px = float(blur_px)
-        kernel = 2 * int(np.ceil(3.0 * blur_px)) + 1 if blur_px > 0.0 else 1
+        # Truncated at 2 sigma (95 % of the weight): half the cost of the 3-sigma 7x7 kernel.
+        kernel = 2 * int(np.ceil(2.0 * blur_px)) + 1 if blur_px > 0.0 else 1
         self.blur_kernel = (kernel, kernel)
         #: How far blur and anti-aliasing spread the ball beyond its radius [px].
         self.spread_px = kernel // 2 + 1
