@@ -8,8 +8,10 @@ position, cart velocity)``, the state transformation ``X = T(X) z`` (4.7), print
 (4.59) ``z' = A_z z + B_z v``.  The new input is
 
 * ``v = -K_v z`` by LQR on (4.59) for the regulator (4.2.1.3), or
-* the MRAC output tracker (4.28)-(4.32) of the cart position, (4.100)-(4.104), for the
-  tracker (4.2.2.4).
+* the MRAC output tracker (4.28)-(4.32), (4.100)-(4.104), for the tracker (4.2.2.4); it
+  tracks ``x + l angle / cos(angle)`` (the ball's horizontal position to first order)
+  rather than the cart position (see :class:`OutputTrackingMrac`), and its
+  adaptation weights are scaled down in the FMU (:data:`ADAPTATION_SCALE`).
 
 Notes on the printed equations (checked here by computing T from (4.7)):
 
