@@ -156,13 +156,18 @@ class FmuInstance:
             raise FmuError(self.name, call, error.status) from None
 
     def close(self) -> None:
-        """terminate, freeInstance and remove the extracted files (errors ignored)."""
+        """terminate, freeInstance and remove the extracted files (errors ignored).
+
+        The shared library stays loaded: a pythonfmu binary leaves Python objects behind
+        (e.g. a caught exception's traceback) whose deallocation would jump into the
+        unloaded code when the garbage collector runs later (a segfault).
+        """
         try:
             self.fmu.terminate()
         except Exception:  # noqa: BLE001 - an FMU that failed may refuse to terminate
             pass
         try:
-            self.fmu.freeInstance()
+            self.fmu.fmi2FreeInstance(self.component)
         except Exception:  # noqa: BLE001
             pass
         shutil.rmtree(self._unzip_dir, ignore_errors=True)

@@ -23,6 +23,7 @@ beyond Python floats.
 from __future__ import annotations
 
 import math
+import signal
 import time as wall_clock
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -338,6 +339,7 @@ class Master:
         chunk = max(1, round(1.0 / h))  # report progress about once per simulated second
         stop: StopInfo | None = None
         steps_done = 0
+        interrupted = _deferred_interrupt()
         started = wall_clock.perf_counter()
         try:
             for chunk_start in range(0, n_steps, chunk):
@@ -346,6 +348,8 @@ class Master:
                     for action in schedule[k % cycle]:
                         action(t)
                     steps_done = k + 1
+                if interrupted:
+                    raise KeyboardInterrupt
                 if progress is not None:
                     progress(start_time + steps_done * h)
             t_end = start_time + n_steps * h
@@ -362,6 +366,8 @@ class Master:
         except KeyboardInterrupt:
             t_stop = start_time + steps_done * h
             stop = StopInfo("interrupted", t_stop, f"interrupted (Ctrl-C) at t = {t_stop:.3f} s")
+        finally:
+            interrupted.restore()
         wall_time = wall_clock.perf_counter() - started
         used = records[: row_counter[0]]
         index = {name: j for j, name in enumerate(names)}
@@ -450,6 +456,29 @@ class Master:
         if timers is not None:
             set_and_step = _timed(set_and_step, timers, name)
         return [copy_inputs, set_and_step] if plan else [set_and_step]
+
+
+class _deferred_interrupt(list):  # noqa: N801 - used like a flag
+    """Turn SIGINT into a flag the loop checks between chunks of steps.
+
+    A KeyboardInterrupt raised at an arbitrary bytecode would land inside an FMU's Python
+    code (pythonfmu slaves run in this interpreter) and leave that FMU broken; the flag
+    stops the run cleanly within one chunk (about one simulated second) instead.  Outside
+    the main thread the default handling is kept.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._previous = None
+        try:
+            self._previous = signal.signal(signal.SIGINT, lambda signum, frame: self.append(1))
+        except ValueError:  # not the main thread
+            pass
+
+    def restore(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def _timed(action, timers: dict[str, float], name: str):

@@ -7,8 +7,11 @@ holds files no run wrote is refused.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import os
+import re
 import shutil
 import tempfile
 from contextlib import contextmanager
@@ -39,14 +42,29 @@ def check_destination(out_dir: Path) -> None:
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
-    """CSV with a header line, one row per recorded instant (loads in pandas and MATLAB)."""
+    """CSV with a header line, one row per recorded instant (loads in pandas and MATLAB).
+
+    Names with a comma (structured FMI names such as ``camera.calibration[1,2]``) are
+    quoted in the header.
+    """
     names = list(columns)
+    header = io.StringIO()
+    csv.writer(header, lineterminator="").writerow(names)
     table = np.column_stack([columns[name] for name in names]) if names else np.empty((0, 0))
-    np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.10g")
+    np.savetxt(path, table, delimiter=",", header=header.getvalue(), comments="", fmt="%.10g")
+
+
+def matlab_name(name: str) -> str:
+    """A valid MATLAB identifier for an FMI variable name (``K[1,2]`` -> ``K_1_2``)."""
+    cleaned = re.sub(r"[^0-9A-Za-z_]+", "_", name).strip("_")
+    return cleaned if cleaned[:1].isalpha() else f"v_{cleaned}"
 
 
 def write_mat(path: Path, columns: dict[str, np.ndarray]) -> None:
-    """MATLAB file: ``time`` and one struct per instance (``plant.psi`` -> plant.psi)."""
+    """MATLAB file: ``time`` and one struct per instance (``plant.psi`` -> plant.psi).
+
+    Field names are made valid MATLAB identifiers with :func:`matlab_name`.
+    """
     from scipy.io import savemat
 
     structs: dict[str, dict[str, np.ndarray]] = {}
@@ -54,9 +72,11 @@ def write_mat(path: Path, columns: dict[str, np.ndarray]) -> None:
     for name, values in columns.items():
         if "." in name:
             instance, variable = name.split(".", 1)
-            structs.setdefault(instance, {})[variable] = values.reshape(-1, 1)
+            structs.setdefault(matlab_name(instance), {})[matlab_name(variable)] = values.reshape(
+                -1, 1
+            )
         else:
-            content[name] = values.reshape(-1, 1)
+            content[matlab_name(name)] = values.reshape(-1, 1)
     content.update(structs)
     savemat(path, content, long_field_names=True, do_compression=True)
 

@@ -13,33 +13,10 @@ import numpy as np
 
 from controllers.registry import CONTROLLERS
 from cosim.build import build_all, default_fmu_dir
-from cosim.master import Connection, InstanceSpec, Limit, Master, MasterResult, StopInfo
+from cosim.master import InstanceSpec, Limit, Master, MasterResult, StopInfo
 from cosim.metrics import compute_metrics, default_window_start
 from cosim.scenario import Scenario, load_scenario
-
-#: Gauss-Seidel order: the camera samples the plant at t before the plant steps, the
-#: controller acts on the measurements at t, the plant integrates [t, t + h] with the new
-#: voltages, the reference moves to t + h last so the controller sees r(t).
-ORDER = ("camera", "controller", "plant", "reference")
-
-CONNECTIONS = tuple(
-    Connection(source, target)
-    for source, target in (
-        ("plant.ball_X", "camera.ball_X"),
-        ("plant.ball_Y", "camera.ball_Y"),
-        ("plant.ball_Z", "camera.ball_Z"),
-        ("plant.x", "camera.x"),
-        ("plant.y", "camera.y"),
-        ("camera.psi", "controller.psi"),
-        ("camera.vartheta", "controller.vartheta"),
-        ("plant.x", "controller.x"),
-        ("plant.y", "controller.y"),
-        ("reference.r_x", "controller.r_x"),
-        ("reference.r_y", "controller.r_y"),
-        ("controller.V_x", "plant.V_x"),
-        ("controller.V_y", "plant.V_y"),
-    )
-)
+from cosim.system import CONNECTIONS, ORDER
 
 
 @dataclass

@@ -23,6 +23,7 @@ import yaml
 
 from controllers.registry import CONTROLLERS
 from cosim.build import fmu_specs
+from cosim.system import interface_of
 
 INSTANCES = ("plant", "camera", "reference", "controller")
 #: Model identifier of our FMU for each instance (the controller's comes from its id).
@@ -159,6 +160,17 @@ def foreign_fmu_table(path: Path, source: str, key: str) -> tuple[str, dict[str,
         ) from None
     if description.coSimulation is None:
         raise ScenarioError(source, key, str(path), "an FMI 2.0 co-simulation FMU")
+    instance = key.split(".", 1)[0]
+    declared = {v.name: (v.causality, v.type) for v in description.modelVariables}
+    for variable, causality in interface_of(instance).items():
+        if declared.get(variable) != (causality, "Real"):
+            raise ScenarioError(
+                source,
+                key,
+                str(path),
+                f"an FMU with a Real {causality} {variable!r} (the {instance} interface of "
+                f"DESIGN.md section 3: {', '.join(sorted(interface_of(instance)))})",
+            )
     table = {
         v.name: Parameter(
             v.name,

@@ -26,6 +26,7 @@ from typing import ClassVar
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu.enums import Fmi2Status
 
 #: SI base-unit exponents of every unit used by the FMUs (FMI 2.0 ``<BaseUnit>``).
 UNITS: dict[str, dict[str, int]] = {
@@ -122,6 +123,28 @@ def _set_element(matrix: list[list[float]], i: int, j: int, value: float) -> Non
     matrix[i][j] = float(value)
 
 
+def _guarded(do_step):
+    """Wrap a slave's ``do_step`` so that no Python exception reaches pythonfmu's binary.
+
+    pythonfmu turns an exception into fmi2Fatal but leaves a dangling reference behind that
+    crashes the importing process at a later garbage collection (seen with pythonfmu 0.7).
+    The wrapper logs the exception as an fmi2Error message and reports failure instead.
+    """
+
+    def guarded_do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            return do_step(self, current_time, step_size)
+        except Exception as error:  # noqa: BLE001 - every failure becomes an FMI error
+            self.log(
+                f"doStep at t = {current_time:.6g} s failed: {type(error).__name__}: {error}",
+                Fmi2Status.error,
+            )
+            return False
+
+    guarded_do_step.__wrapped__ = do_step
+    return guarded_do_step
+
+
 class ModelSlave(Fmi2Slave):
     """Base class of every FMU shell: declares ``variables`` and keeps pythonfmu details here.
 
@@ -134,6 +157,11 @@ class ModelSlave(Fmi2Slave):
     author = "pendulum3d-cosim contributors"
     license = "MIT"
     version = "0.1.0"
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "do_step" in cls.__dict__:
+            cls.do_step = _guarded(cls.__dict__["do_step"])
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -8,6 +8,7 @@ from pathlib import Path
 from cosim.cli import EXIT_BAD_INPUT
 
 EXIT_RUN_FAILED = 1
+EXIT_INTERRUPTED = 130  # as a shell reports a process ended by SIGINT
 
 
 def add_parser(subparsers) -> None:
@@ -19,7 +20,7 @@ def add_parser(subparsers) -> None:
             "or stale) and write results.csv, results.mat, metrics.json, the resolved "
             "scenario.yaml and PNG plots into the results folder. A pendulum that falls "
             "ends the run early with a warning (exit 0); an FMU error, a NaN or Ctrl-C ends "
-            "it with the results so far (exit 1); bad input exits 2."
+            "it with the results so far (exit 1; 130 for Ctrl-C); bad input exits 2."
         ),
     )
     parser.add_argument(
@@ -80,7 +81,7 @@ def main(args) -> int:
     _print_summary(result)
     if result.stop is None or result.metrics["fell"]:
         return 0
-    return EXIT_RUN_FAILED
+    return EXIT_INTERRUPTED if result.stop.kind == "interrupted" else EXIT_RUN_FAILED
 
 
 def _print_summary(result) -> None:

@@ -1,7 +1,8 @@
 """Test system for the master: y holds the input u seen at the start of each step.
 
-``fail_at`` > 0 makes doStep return an error at that time, and ``nan_at`` > 0 makes the
-output NaN from that time on, for the master's fault handling tests.
+For the master's fault handling tests: from ``fail_at`` on doStep reports failure
+(fmi2Error), from ``raise_at`` on it raises a Python exception, and from ``nan_at`` on the
+output is NaN (negative: never).
 """
 
 import math
@@ -17,11 +18,14 @@ class SampleHold(ModelSlave):
         Variable("steps", "output", 0.0, "1", "number of doStep calls"),
         Variable("fail_at", "parameter", -1.0, "s", "time of a simulated fmi2Error"),
         Variable("nan_at", "parameter", -1.0, "s", "time from which y is NaN"),
+        Variable("raise_at", "parameter", -1.0, "s", "time from which doStep raises"),
     )
 
     def do_step(self, current_time, step_size):
         if 0.0 <= self.fail_at <= current_time:
             return False
+        if 0.0 <= self.raise_at <= current_time:
+            raise RuntimeError(f"sample-and-hold broke at t = {current_time:.4f} s")
         self.y = math.nan if 0.0 <= self.nan_at <= current_time else self.u
         self.steps += 1.0
         return True
