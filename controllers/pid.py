@@ -97,9 +97,12 @@ class PidAxis:
     """
 
     def __init__(self, compensator: ArrayLike, angle_gains: ArrayLike, position_gains: ArrayLike):
-        self._F, self._G, (self._c0, self._c1) = compensator_matrices(*compensator)
-        self._angle = tuple(float(v) for v in angle_gains)
-        self._position = tuple(float(v) for v in position_gains)
+        z_1, z_2, p_1, p_2 = (float(v) for v in compensator)  # ValueError unless 4 values
+        self._F, self._G, (self._c0, self._c1) = compensator_matrices(z_1, z_2, p_1, p_2)
+        k_p, k_d, k_i = (float(v) for v in angle_gains)
+        self._angle = (k_p, k_d, k_i)
+        k_p, k_d, k_i = (float(v) for v in position_gains)
+        self._position = (k_p, k_d, k_i)
         self._transitions: dict[float, tuple[float, ...]] = {}
         self._h = 0.0
         self._phi = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)

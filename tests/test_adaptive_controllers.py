@@ -355,3 +355,14 @@ def test_trackers_hold_the_pendulum_on_the_circle(controller, fmu_dir):
     # After the ramp (t = 25..30 s) the cart has reached (R, 0) = (0.05, 0) within 1 cm.
     ramp_end = (columns["time"] > 25.0) & (columns["time"] < 30.0)
     assert np.abs(columns["plant.x"][ramp_end] - 0.05).max() < 1e-2
+
+
+def test_laws_reject_gains_of_the_wrong_size():
+    gains = design_mrac()
+    T, _ = canonical_transformation(PLANT.tau_x, PLANT.K_x)
+    with pytest.raises(ValueError, match="expected 4 values"):
+        MracAxis(T, gains["P"], (1e3, 1e3, 1e3), gains["K_psi_x"])
+    with pytest.raises(ValueError):
+        LinearizedAxis(PLANT.tau_x, PLANT.K_x, PLANT.l, PLANT.g, 5.8, (1.0, 2.0, 3.0))
+    with pytest.raises(ValueError):
+        PidAxis((6.0, 6.0, 1.0), (-1100.0, -10.0, -100.0), (-360.0, 0.0, -20.0))
