@@ -7,6 +7,7 @@ import json
 import pytest
 
 from cosim.cli import main
+from tests.conftest import SCENARIOS
 
 
 def test_json_has_49_points_and_mses_of_the_order_of_table_5_1(capsys):
@@ -45,3 +46,25 @@ def test_bad_input_exits_2_with_one_line(capsys, tmp_path):
     assert main(["calibrate", "--pattern-error", "-1"]) == 2
     errors = capsys.readouterr().err.strip().splitlines()
     assert len(errors) == 3 and all(line.startswith("cosim calibrate: error:") for line in errors)
+
+
+def test_scenario_camera_is_calibrated_and_flags_override_it(capsys):
+    assert main(["calibrate", "--json", "--scenario", str(SCENARIOS / "tilted.yaml")]) == 0
+    tilted = json.loads(capsys.readouterr().out)
+    assert tilted["camera"]["alpha"] == pytest.approx(0.0174533, rel=1e-5)
+    assert tilted["camera"]["gamma"] == pytest.approx(-0.0157080, rel=1e-5)
+    assert (
+        main(
+            [
+                "calibrate",
+                "--json",
+                "--scenario",
+                str(SCENARIOS / "tilted.yaml"),
+                "--alpha-deg",
+                "0",
+            ]
+        )
+        == 0
+    )
+    level = json.loads(capsys.readouterr().out)
+    assert level["camera"]["alpha"] == 0.0 and level["camera"]["theta"] == tilted["camera"]["theta"]

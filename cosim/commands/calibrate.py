@@ -38,7 +38,12 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--json", action="store_true", help="emit one JSON object")
     parser.add_argument("--plot", metavar="FILE", help="save a PNG of the pattern and errors")
-    parser.add_argument("--seed", type=int, default=1, help="noise and print-error seed (1)")
+    parser.add_argument(
+        "--scenario",
+        metavar="FILE",
+        help="take the camera (and seed) of this scenario, e.g. scenarios/tilted.yaml",
+    )
+    parser.add_argument("--seed", type=int, help="noise and print-error seed (default 1)")
     for name, what in (
         ("alpha", "table inclination about Y_0"),
         ("beta", "table inclination about X_1"),
@@ -46,7 +51,7 @@ def add_parser(subparsers) -> None:
         ("gamma", "camera inclination about X"),
     ):
         parser.add_argument(
-            f"--{name}-deg", type=float, default=0.0, metavar="DEG", help=f"{what} [deg] (0)"
+            f"--{name}-deg", type=float, metavar="DEG", help=f"{what} [deg] (default 0)"
         )
     parser.add_argument(
         "--pattern-error", type=float, metavar="M", help="print error std of the pattern [m]"
@@ -60,12 +65,31 @@ def _error(message: str) -> int:
     return EXIT_BAD_INPUT
 
 
+def _scenario_camera(path: str) -> dict:
+    """Camera parameters set by a scenario file (FMU names are CameraParameters fields)."""
+    from dataclasses import fields
+
+    from camera.config import CameraParameters
+    from cosim.scenario import load_scenario
+
+    start_values = load_scenario(path).components["camera"].start_values
+    return {  # the FMU holds seed, sizes and translate as Reals
+        field.name: type(field.default)(start_values[field.name])
+        for field in fields(CameraParameters)
+        if field.name in start_values
+    }
+
+
 def _parameters(args):
     from camera.config import CameraParameters
 
-    changes = {"seed": args.seed}
+    changes = _scenario_camera(args.scenario) if args.scenario else {}
+    if args.seed is not None:
+        changes["seed"] = args.seed
     for name in ("alpha", "beta", "theta", "gamma"):
         degrees = getattr(args, f"{name}_deg")
+        if degrees is None:
+            continue
         if not abs(degrees) <= _MAX_INCLINATION_DEG:
             raise ValueError(f"--{name}-deg {degrees} is not allowed: |DEG| <= 11.46")
         changes[name] = math.radians(degrees)
@@ -214,7 +238,7 @@ def _plot(result: dict, calibration, path: Path) -> None:
 def main(args) -> int:
     try:
         parameters = _parameters(args)
-    except ValueError as error:
+    except (ValueError, OSError) as error:  # ScenarioError is a ValueError
         return _error(str(error))
     plot_path = Path(args.plot) if args.plot else None
     if plot_path is not None and not plot_path.parent.is_dir():
