@@ -1,0 +1,96 @@
+"""`cosim run` end to end: the result files of DESIGN.md section 6."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import yaml
+from scipy.io import loadmat
+
+from cosim.cli import main
+from cosim.run import run_scenario
+
+from .conftest import SCENARIOS
+
+REQUIRED_COLUMNS = (
+    "reference.r_x reference.r_y plant.x plant.y plant.psi plant.vartheta camera.psi "
+    "camera.vartheta controller.V_x controller.V_y"
+).split()
+REQUIRED_METRICS = (
+    "fell max_abs_psi_deg max_abs_vartheta_deg max_abs_V_x max_abs_V_y rms_tracking_error_m "
+    "wall_time_s realtime_factor"
+).split()
+
+
+@pytest.fixture(scope="module")
+def regulation_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "regulation"
+    code = main(["run", str(SCENARIOS / "regulation.yaml"), "--out", str(out), "--stop-time", "3"])
+    assert code == 0
+    return out
+
+
+def test_results_csv_has_the_contract_columns_at_10_ms(regulation_run):
+    with open(regulation_run / "results.csv", newline="") as file:
+        rows = list(csv.reader(file))
+    header, data = rows[0], np.array(rows[1:], dtype=float)
+    assert header[0] == "time"
+    assert set(REQUIRED_COLUMNS) <= set(header)
+    assert len(set(header)) == len(header)
+    time = data[:, 0]
+    assert time[0] == 0.0 and time[-1] == pytest.approx(3.0)
+    assert np.max(np.diff(time)) <= 0.01 + 1e-12
+    psi = data[:, header.index("plant.psi")]
+    assert psi[0] == pytest.approx(np.radians(1.72))
+
+
+def test_metrics_json_and_resolved_scenario(regulation_run):
+    metrics = json.loads((regulation_run / "metrics.json").read_text())
+    assert set(REQUIRED_METRICS) <= set(metrics)
+    assert metrics["fell"] is False and metrics["completed"] is True
+    assert metrics["realtime_factor"] > 0 and metrics["wall_time_s"] > 0
+    resolved = yaml.safe_load((regulation_run / "scenario.yaml").read_text())
+    assert resolved["stop_time"] == 3.0 and resolved["controller"]["name"] == "state_feedback"
+
+
+def test_mat_file_loads_as_structs(regulation_run):
+    content = loadmat(regulation_run / "results.mat", squeeze_me=True, struct_as_record=False)
+    assert content["time"].shape == content["plant"].psi.shape
+    np.testing.assert_allclose(content["plant"].psi[0], np.radians(1.72))
+    assert hasattr(content["controller"], "V_x")
+
+
+def test_plots_are_written_unless_no_plot(regulation_run, tmp_path):
+    for name in ("angles.png", "cart.png", "voltages.png", "xy.png"):
+        assert (regulation_run / name).stat().st_size > 10_000
+    out = tmp_path / "quiet"
+    assert (
+        main(
+            [
+                "run",
+                str(SCENARIOS / "regulation.yaml"),
+                "--out",
+                str(out),
+                "--stop-time",
+                "0.1",
+                "--no-plot",
+            ]
+        )
+        == 0
+    )
+    assert not list(out.glob("*.png"))
+
+
+def test_same_seed_same_numbers_other_seed_other_noise():
+    document = yaml.safe_load((SCENARIOS / "regulation.yaml").read_text())
+    document["stop_time"] = 1.0
+    first = run_scenario(document, write=False).columns
+    second = run_scenario(document, write=False).columns
+    np.testing.assert_array_equal(first["camera.psi"], second["camera.psi"])
+    np.testing.assert_array_equal(first["plant.x"], second["plant.x"])
+    document["seed"] = 2
+    other = run_scenario(document, write=False).columns
+    assert not np.array_equal(first["camera.psi"], other["camera.psi"])
