@@ -103,7 +103,7 @@ def _detect_ball(
 ) -> tuple[float, float]:
     u, v, depth = geometry.project(*ball)
     radius = geometry.focal_px * ball_radius / depth
-    frame = sensor.render_frame([(u, v, radius, BALL_LEVEL)], offset)
+    frame = sensor.render_frame(offset, discs=[(u, v, radius, BALL_LEVEL)])
     cu, cv, mass = sensor.centroid(frame)
     if not mass > 0.0:
         raise ValueError("the calibration ball is not in the field of view")
@@ -159,7 +159,7 @@ def calibrate(
     for centre in printed:
         points = np.column_stack([centre + outline, np.full(phi.size, l)]) @ table.T
         polygons.append((geometry.project_points(points), INK_LEVEL))
-    frame = sensor.render_frame(polygons, _PATTERN_OFFSET, background=PAPER_LEVEL)
+    frame = sensor.render_frame(_PATTERN_OFFSET, polygons=polygons, background=PAPER_LEVEL)
     window = 2 * round(PATTERN_CIRCLE_RADIUS / geometry.metres_per_px + 3 * sensor.spread_px)
     centres = detect_pattern(sensor, frame, PATTERN_ROWS, PATTERN_COLUMNS, window)
     u, v = centres[:, 0], centres[:, 1]

@@ -184,7 +184,7 @@ class CameraModel:
             if mass >= minimum_mass and _inside(cu, cv, margin, size, size):
                 return self._found(x0 + cu, y0 + cv)
             centre_u, centre_v = x0 + cu, y0 + cv
-        frame = sensor.render_frame([(u, v, radius, BALL_LEVEL)], offset)
+        frame = sensor.render_frame(offset, discs=[(u, v, radius, BALL_LEVEL)])
         cu, cv, mass = sensor.centroid(frame)
         if mass >= minimum_mass and _inside(cu, cv, margin, geometry.width, geometry.height):
             return self._found(cu, cv)

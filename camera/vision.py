@@ -15,6 +15,8 @@ position, which gives sub-pixel accuracy.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -114,31 +116,32 @@ class ImageSensor:
         self._finish(image, self.roi, x0, y0, offset)
         return self.roi
 
-    def render_frame(self, discs, offset, background: int = BACKGROUND_LEVEL) -> np.ndarray:
-        """Render a full frame of filled discs or polygons; returns the frame (a buffer).
+    def render_frame(
+        self, offset, discs=(), polygons=(), background: int = BACKGROUND_LEVEL
+    ) -> np.ndarray:
+        """Render a full frame of filled discs and polygons; returns the frame (a buffer).
 
         Parameters
         ----------
-        discs : iterable
-            ``(u, v, radius_px, level)`` tuples for discs, or ``(polygon, level)`` with a
-            polygon of shape (n, 2) [px] (a projected circle of the calibration pattern).
         offset : tuple of int
             Noise window offset, see :meth:`render_ball`.
+        discs : iterable of tuple
+            ``(u, v, radius_px, level)`` [px, px, px, grey level]: balls.
+        polygons : iterable of tuple
+            ``(points, level)`` with ``points`` of shape (n, 2) [px]: projected circles of
+            the calibration pattern.
         background : int
             Grey level of the background.
         """
         image = self._frame_scratch
         image.fill(background)
-        for disc in discs:
-            if len(disc) == 4:
-                u, v, radius_px, level = disc
-                centre = (round(u * SUBPIXEL), round(v * SUBPIXEL))
-                radius = round(radius_px * SUBPIXEL)
-                cv2.circle(image, centre, radius, level, -1, cv2.LINE_AA, SHIFT_BITS)
-            else:
-                polygon, level = disc
-                points = np.rint(np.asarray(polygon) * SUBPIXEL).astype(np.int32)
-                cv2.fillPoly(image, [points], level, cv2.LINE_AA, SHIFT_BITS)
+        for u, v, radius_px, level in discs:
+            centre = (round(u * SUBPIXEL), round(v * SUBPIXEL))
+            radius = round(radius_px * SUBPIXEL)
+            cv2.circle(image, centre, radius, level, -1, cv2.LINE_AA, SHIFT_BITS)
+        for points, level in polygons:
+            fixed_point = np.rint(np.asarray(points) * SUBPIXEL).astype(np.int32)
+            cv2.fillPoly(image, [fixed_point], level, cv2.LINE_AA, SHIFT_BITS)
         self._finish(image, self.frame, 0, 0, offset)
         return self.frame
 
@@ -171,7 +174,7 @@ class ImageSensor:
 
     def expected_mass(self, radius_px: float) -> float:
         """Centroid mass of a fully visible ball of ``radius_px`` [px] (noise-free)."""
-        return float(np.pi * radius_px**2 * (BALL_LEVEL - DETECTION_LEVEL))
+        return math.pi * radius_px * radius_px * (BALL_LEVEL - DETECTION_LEVEL)
 
 
 def order_grid(centres: np.ndarray, rows: int, columns: int) -> np.ndarray:
