@@ -40,7 +40,8 @@ class ScenarioError(ValueError):
     def __init__(self, source: str, key: str, value: Any, allowed: str):
         self.source, self.key, self.value, self.allowed = source, key, value, allowed
         shown = repr(value) if not isinstance(value, dict | list) else _short(value)
-        super().__init__(f"{source}: {key}: {shown} is not allowed: {allowed}")
+        key_shown = key if key.isprintable() else repr(key)  # one line, whatever the key
+        super().__init__(f"{source}: {key_shown}: {shown} is not allowed: {allowed}")
 
 
 def _short(value: Any) -> str:
@@ -417,7 +418,7 @@ def load_scenario(
     where = (
         ("command line", "--controller") if controller is not None else (source, "controller.name")
     )
-    if controller_id not in CONTROLLERS:
+    if not isinstance(controller_id, str) or controller_id not in CONTROLLERS:
         raise ScenarioError(*where, controller_id, f"one of {', '.join(CONTROLLERS)}")
     design = _mapping(source, "controller.design", controller_section.pop("design", {}) or {})
     controller_design = _design_options(source, controller_id, design)
