@@ -31,7 +31,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import control
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -179,6 +178,8 @@ def design_v_gain(
         Printed as (4.61)/(4.64) (both axes share it: (4.59) is the same on both).
     """
     A, B = itae_step_matrices(omega_n)
+    import control  # design time only: the FMUs need NumPy alone at run time
+
     K_v, _, _ = control.lqr(A, B, np.diag(np.asarray(Q_diag, dtype=float)), R)
     return np.asarray(K_v)
 

@@ -22,9 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import control
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike
 
 from controllers.estimator import NOMINAL_PLANT, axis_estimators, design_estimator, rk4_transition
@@ -65,6 +63,8 @@ def lyapunov_matrix(A_m: np.ndarray, q: Sequence[float]) -> np.ndarray:
     -------
     P : ndarray, shape (n, n), symmetric positive definite
     """
+    import scipy.linalg  # design time only
+
     P = scipy.linalg.solve_continuous_lyapunov(A_m.T, -np.diag(np.asarray(q, dtype=float)))
     return 0.5 * (P + P.T)
 
@@ -114,6 +114,8 @@ def design_mrac(
         ("K_vartheta_y", plant.tau_y, plant.K_y),
     ):
         _, A_p = canonical_transformation(tau, K, plant.l, plant.g)
+        import control  # design time only
+
         K_0, _, _ = control.lqr(A_p, B_m, np.diag(np.asarray(Q_diag, dtype=float)), R)
         gains[name] = np.asarray(K_0)
     return {
