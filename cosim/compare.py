@@ -53,7 +53,9 @@ def _run_one(arguments) -> ControllerRun:
     window = scenario.window_start
     if window is None:
         window = default_window_start(scenario.stop_time, scenario.problem)
-    table = {"fell": result.metrics["fell"], **comparison_metrics(result.columns, window)}
+    plant = scenario.components["plant"].start_values
+    angles = plant.get("theta", 0.0), plant.get("gamma", 0.0)
+    table = {"fell": result.metrics["fell"], **comparison_metrics(result.columns, window, *angles)}
     return ControllerRun(controller, result.columns, result.metrics, table)
 
 

@@ -27,7 +27,22 @@ def _max_abs(values: np.ndarray) -> float:
     return float(np.max(np.abs(values))) if values.size else math.nan
 
 
-def compute_metrics(columns: dict[str, np.ndarray], window_start: float) -> dict[str, float]:
+def gravity_angles(columns: dict[str, np.ndarray], theta: float = 0.0, gamma: float = 0.0):
+    """The pendulum's angles from gravity, psi' = psi - theta and vartheta' = vartheta - gamma.
+
+    The plant's psi and vartheta include the camera inclinations theta and gamma (3.19).
+
+    Returns
+    -------
+    psi, vartheta : ndarray, shape (n,)
+        [rad]
+    """
+    return columns["plant.psi"] - theta, columns["plant.vartheta"] - gamma
+
+
+def compute_metrics(
+    columns: dict[str, np.ndarray], window_start: float, theta: float = 0.0, gamma: float = 0.0
+) -> dict[str, float]:
     """Angles, voltages, tracking and measurement errors of one run.
 
     Parameters
@@ -37,6 +52,8 @@ def compute_metrics(columns: dict[str, np.ndarray], window_start: float) -> dict
         ``reference.r_x``, ...), each of shape (n,).
     window_start : float
         Start of the window of the settled metrics [s].
+    theta, gamma : float
+        Camera inclinations of the plant [rad]: angle metrics are taken from gravity.
 
     Returns
     -------
@@ -44,7 +61,7 @@ def compute_metrics(columns: dict[str, np.ndarray], window_start: float) -> dict
         Angles in degrees (keys ending ``_deg``), positions in m, voltages in V.
     """
     time = columns["time"]
-    psi, vartheta = columns["plant.psi"], columns["plant.vartheta"]
+    psi, vartheta = gravity_angles(columns, theta, gamma)
     error_x = columns["plant.x"] - columns["reference.r_x"]
     error_y = columns["plant.y"] - columns["reference.r_y"]
     distance = np.hypot(error_x, error_y)
@@ -90,7 +107,9 @@ def _settling_time(time: np.ndarray, error: np.ndarray, band: float) -> float | 
     return float(time[outside[-1] + 1])
 
 
-def comparison_metrics(columns: dict[str, np.ndarray], window_start: float) -> dict:
+def comparison_metrics(
+    columns: dict[str, np.ndarray], window_start: float, theta: float = 0.0, gamma: float = 0.0
+) -> dict:
     """The per-controller figures of the thesis's comparisons (4.2.1.5, 4.2.2.5).
 
     Returns
@@ -102,13 +121,14 @@ def comparison_metrics(columns: dict[str, np.ndarray], window_start: float) -> d
         tracking errors (whole run and from ``window_start``).
     """
     time = columns["time"]
-    base = compute_metrics(columns, window_start)
+    base = compute_metrics(columns, window_start, theta, gamma)
+    angles = dict(zip(("psi", "vartheta"), gravity_angles(columns, theta, gamma), strict=True))
     table = {
         "max_abs_psi_deg": base["max_abs_psi_deg"],
         "max_abs_vartheta_deg": base["max_abs_vartheta_deg"],
     }
     for angle in ("psi", "vartheta"):
-        values = columns[f"plant.{angle}"]
+        values = angles[angle]
         initial = values[0] if values.size else 0.0
         sign = 1.0 if initial >= 0 else -1.0
         table[f"overshoot_{angle}_deg"] = float(max(0.0, -np.min(sign * values))) * DEG

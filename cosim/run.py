@@ -15,7 +15,7 @@ from controllers.registry import CONTROLLERS
 from cosim.build import build_all, default_fmu_dir
 from cosim.master import InstanceSpec, Limit, Master, MasterResult, StopInfo
 from cosim.metrics import compute_metrics, default_window_start
-from cosim.scenario import Scenario, load_scenario
+from cosim.scenario import Scenario, load_scenario, parameter_table
 from cosim.system import CONNECTIONS, ORDER
 
 
@@ -56,11 +56,28 @@ def system_instances(scenario: Scenario, fmu_paths: dict[str, Path]) -> list[Ins
         values = dict(component.start_values)
         if name == "controller" and scenario.controller_design:
             values = {**_designed_gains(scenario), **values}
-        period = None
-        if name == "camera":
-            period = values.get("period", 0.008)
+        period = camera_period(component) if name == "camera" else None
         instances.append(InstanceSpec(name, Path(path), values, period))
     return instances
+
+
+def camera_period(component) -> float | None:
+    """The camera's communication period: its frame period, or the master step (None) when
+    its latency is not a whole number of frames (e.g. with 6.2's 1 ms transfer delay), so
+    that each measurement is published when it becomes visible; the values at the frame
+    instants are the same either way."""
+    values = dict(component.start_values)
+    if component.fmu is None:
+        table = parameter_table(component.model_identifier)
+        for name in ("period", "delay", "transfer_delay"):
+            if name in table:
+                values.setdefault(name, table[name].default)
+    period = values.get("period")
+    if period is None:
+        return None
+    latency = values.get("delay", 0.0) + values.get("transfer_delay", 0.0)
+    frames = latency / period
+    return period if abs(frames - round(frames)) < 1e-9 else None
 
 
 def _designed_gains(scenario: Scenario) -> dict[str, float]:
@@ -166,6 +183,8 @@ def run_metrics(scenario: Scenario, result: MasterResult) -> dict:
     if window_start is None:
         window_start = default_window_start(scenario.stop_time, scenario.problem)
     fell = result.stop is not None and result.stop.kind == "limit"
+    plant = scenario.components["plant"].start_values
+    theta, gamma = plant.get("theta", 0.0), plant.get("gamma", 0.0)
     metrics = {
         "scenario": scenario.name,
         "controller": scenario.controller_id,
@@ -176,7 +195,7 @@ def run_metrics(scenario: Scenario, result: MasterResult) -> dict:
         "stop_reason": None if result.stop is None else result.stop.message,
         "simulated_time_s": result.simulated_time_s,
         "steps": result.steps,
-        **compute_metrics(result.columns, window_start),
+        **compute_metrics(result.columns, window_start, theta, gamma),
         "wall_time_s": result.wall_time_s,
         "realtime_factor": (
             result.simulated_time_s / result.wall_time_s if result.wall_time_s > 0 else math.inf

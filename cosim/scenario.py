@@ -31,6 +31,9 @@ DEFAULT_MODELS = {"plant": "Pendulum3D", "camera": "Camera", "reference": "Refer
 ALGORITHMS = ("gauss-seidel", "jacobi")
 PLANT_STATES = ("psi", "psi_dot", "x", "x_dot", "vartheta", "vartheta_dot", "y", "y_dot")
 ANGLE_UNITS = ("rad", "rad/s", "rad/s2")
+#: Plant parameters the camera needs too (table inclinations for the calibration pattern,
+#: its own inclinations, the rod length for the angles); copied unless the camera sets them.
+SHARED_WITH_CAMERA = ("alpha", "beta", "theta", "gamma", "l")
 MAX_OUTPUT_INTERVAL = 0.01  # DESIGN.md section 5: results at no more than 10 ms spacing
 
 
@@ -456,6 +459,13 @@ def load_scenario(
         if "seed" in table and "seed" not in values:
             values["seed"] = float(seed) if table["seed"].kind == "Real" else seed
         components[instance] = Component(model, fmu, values)
+
+    camera = components["camera"]
+    if camera.fmu is None:  # one physical value each: the camera sees the plant's table and rod
+        for parameter in SHARED_WITH_CAMERA:
+            plant_value = components["plant"].start_values.get(parameter)
+            if plant_value is not None and parameter not in camera.start_values:
+                camera.start_values[parameter] = plant_value
 
     for instance, parameter in (("camera", "period"),):
         given = components[instance].start_values.get(parameter)

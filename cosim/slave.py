@@ -13,7 +13,8 @@ What the glue adds to pythonfmu:
 * matrix parameters ``K[i,j]`` following the structured naming convention;
 * start values of parameters read from ``resources/parameters.json``, which the build
   writes with the designed gains (so the FMU needs no design library at run time);
-* ``get_real``/``set_real`` without per-call type checks (they run at every 1 ms step).
+* ``get_real``/``set_real`` without per-call type checks, each distinct list of value
+  references compiled once into one C-level read or write (they run at every 1 ms step).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from functools import partial
+from operator import attrgetter
 from pathlib import Path
 from typing import ClassVar
 from xml.etree.ElementTree import Element, SubElement
@@ -47,6 +49,9 @@ UNITS: dict[str, dict[str, int]] = {
 }
 
 PARAMETERS_FILE = "parameters.json"
+
+#: Most distinct value-reference lists compiled per slave (an importer uses a handful).
+MAX_COMPILED_ACCESSORS = 256
 
 
 @dataclass(frozen=True)
@@ -167,6 +172,9 @@ class ModelSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self._real_getters: list = []
         self._real_setters: list = []
+        self._real_attributes: list = []  # plain attribute name per value reference, or None
+        self._readers: dict[tuple[int, ...], object] = {}
+        self._writers: dict[tuple[int, ...], tuple[str, ...] | None] = {}
         self._units: dict[int, str] = {}
         self._declared: dict[int, Variable] = {}
         self._declare_storage()
@@ -230,8 +238,11 @@ class ModelSlave(Fmi2Slave):
             while len(self._real_getters) <= reference:
                 self._real_getters.append(None)
                 self._real_setters.append(None)
+                self._real_attributes.append(None)
             self._real_getters[reference] = getter
             self._real_setters[reference] = setter
+            if "[" not in variable.name and not hasattr(type(self), variable.name):
+                self._real_attributes[reference] = variable.name  # held in self.__dict__
             if variable.unit:
                 self._units[reference] = variable.unit
 
@@ -253,14 +264,66 @@ class ModelSlave(Fmi2Slave):
         return [list(row) for row in getattr(self, name)]
 
     # -- hot path: no per-call type checks ------------------------------------------------
+    # An importer reads and writes the same value references at every step, so each
+    # distinct tuple of them is compiled once: an operator.attrgetter reads all values in
+    # one C call, a dict.update of the instance dictionary writes them; this halves the
+    # Python side of fmi2GetReal/fmi2SetReal (docs/performance.md).
     def get_real(self, vrs):
-        getters = self._real_getters
-        return [getters[vr]() for vr in vrs]
+        key = tuple(vrs)
+        try:
+            read = self._readers[key]
+        except KeyError:
+            read = self._compile_reader(key)
+        return list(read(self))
 
     def set_real(self, vrs, values):
+        key = tuple(vrs)
+        try:
+            names = self._writers[key]
+        except KeyError:
+            names = self._compile_writer(key)
+        if names is not None:  # strict=True would double the cost; the binary sends len(vrs)
+            self.__dict__.update(zip(names, values, strict=False))
+        else:
+            setters = self._real_setters
+            for vr, value in zip(vrs, values, strict=True):
+                setters[vr](value)
+
+    def _compile_reader(self, key: tuple[int, ...]):
+        """A callable ``read(self)`` returning the values of ``key`` as a tuple."""
+        names = [self._attribute(vr) for vr in key]
+        if len(names) > 1 and None not in names:
+            read = attrgetter(*names)
+        else:  # one value (attrgetter would not return a tuple) or a matrix element
+            getters = tuple(self._real_getters[vr] for vr in key)
+            if None in getters:
+                raise KeyError(f"no Real variable with value reference in {list(key)}")
+
+            def read(_slave, getters=getters):
+                return tuple(get() for get in getters)
+
+        if len(self._readers) < MAX_COMPILED_ACCESSORS:
+            self._readers[key] = read
+        return read
+
+    def _compile_writer(self, key: tuple[int, ...]) -> tuple[str, ...] | None:
+        """The attribute names of ``key``, or None if a setter must run (matrix element)."""
+        names = tuple(self._attribute(vr) for vr in key)
+        if None in names:
+            if any(self._setter(vr) is None for vr in key):
+                raise KeyError(f"no Real variable with value reference in {list(key)}")
+            names = None
+        if len(self._writers) < MAX_COMPILED_ACCESSORS:
+            self._writers[key] = names
+        return names
+
+    def _attribute(self, vr: int) -> str | None:
+        attributes = self._real_attributes
+        return attributes[vr] if 0 <= vr < len(attributes) else None
+
+    def _setter(self, vr: int):
         setters = self._real_setters
-        for vr, value in zip(vrs, values, strict=True):
-            setters[vr](value)
+        return setters[vr] if 0 <= vr < len(setters) else None
 
     # -- model description ----------------------------------------------------------------
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:

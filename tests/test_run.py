@@ -94,3 +94,28 @@ def test_same_seed_same_numbers_other_seed_other_noise():
     document["seed"] = 2
     other = run_scenario(document, write=False).columns
     assert not np.array_equal(first["camera.psi"], other["camera.psi"])
+
+
+@pytest.mark.parametrize("transfer_delay, first_visible", [(0.0, 0.008), (0.001, 0.009)])
+def test_camera_latency_through_the_master(transfer_delay, first_visible):
+    """Thesis 6.2's 1 ms host-to-target delay adds exactly 1 ms to the 8 ms latency."""
+    document = yaml.safe_load((SCENARIOS / "regulation.yaml").read_text())
+    document.update(stop_time=0.05, output_interval=0.001)
+    document["camera"].update(mode="geometric", transfer_delay=transfer_delay)
+    columns = run_scenario(document, write=False).columns
+    time, measured = columns["time"], columns["camera.psi"]
+    first = time[np.flatnonzero(measured != 0.0)[0]]
+    assert first == pytest.approx(first_visible)
+    assert measured[time < first_visible - 1e-9].max() == 0.0
+    # the frame of t = 0 sees the initial 1.72 deg
+    assert np.degrees(measured[np.flatnonzero(measured)[0]]) == pytest.approx(1.72, abs=0.02)
+
+
+def test_tilted_scenario_reports_angles_from_gravity():
+    result = run_scenario(SCENARIOS / "tilted.yaml", stop_time=2.0, write=False)
+    plant = result.scenario.components["plant"].start_values
+    psi_from_gravity = result.columns["plant.psi"] - plant["theta"]
+    assert result.metrics["max_abs_psi_deg"] == pytest.approx(
+        np.degrees(np.max(np.abs(psi_from_gravity)))
+    )
+    assert result.scenario.components["camera"].start_values["alpha"] == plant["alpha"]
