@@ -21,7 +21,7 @@ Notes on the printed equations (checked here by computing T from (4.7)):
   a_1 = -g sin(psi)/(l tau psi), a_2 = -g sin(psi)/(l psi), a_3 = 1/tau;
 * the printed (4.61)/(4.64) do not follow from the stated weights (DESIGN.md section 8):
   the gains are computed from the stated weights and the difference is recorded in
-  docs/reproduction/nonlinear_adaptive.md.
+  docs/thesis-reproduction.md (part B).
 
 Only the design functions use python-control; the laws run on plain floats.
 """
@@ -55,7 +55,7 @@ T_DIAG = (3e4, 3e4, 3e4, 3e4)
 #: Factor on T-bar and T in the FMU.  With the thesis's rates (factor 1) the pendulum is
 #: lost on the 2 rad/s circle (y axis: at ~33 s with the camera, ~36 s even with ideal
 #: measurements); 0.3 is the largest factor tried that holds with the camera's 8 ms
-#: sampling + 8 ms delay, 0.2 leaves a margin (docs/reproduction/nonlinear_adaptive.md).
+#: sampling + 8 ms delay, 0.2 leaves a margin (docs/thesis-reproduction.md (part B)).
 ADAPTATION_SCALE = 0.2
 
 #: Below this |angle| [rad] sin(a)/a is evaluated by its series (exact to double precision).
@@ -347,7 +347,7 @@ class OutputTrackingMrac:
     the cart position is ``x = kappa (z_3 - a z_1)``: from v to x the transfer function
     ``kappa (s^2 - a) / p(s)`` has the unstable zero ``sqrt(a) = sqrt(g/l)``, so the
     axis is not ASPR as (4.2.2.4) assumes, and the law (4.101)/(4.102) on ``e = x_m - x``
-    is unstable with either sign (measured: see docs/reproduction/nonlinear_adaptive.md).
+    is unstable with either sign (measured: see docs/thesis-reproduction.md (part B)).
     We track ``y = -a kappa z_1 = x + l angle / cos(angle)`` instead (the horizontal ball
     position to first order; equal to x at rest), whose transfer function
     ``-a kappa / p(s)`` has no zeros; its gain is negative, hence ``s = -1``.
