@@ -14,15 +14,16 @@ What the glue adds to pythonfmu:
 * start values of parameters read from ``resources/parameters.json``, which the build
   writes with the designed gains (so the FMU needs no design library at run time);
 * ``get_real``/``set_real`` without per-call type checks, each distinct list of value
-  references compiled once into one C-level read or write (they run at every 1 ms step).
+  references compiled once into plain attribute accesses (they run at every 1 ms step).
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
-from operator import attrgetter
+from keyword import iskeyword
 from pathlib import Path
 from typing import ClassVar
 from xml.etree.ElementTree import Element, SubElement
@@ -173,8 +174,8 @@ class ModelSlave(Fmi2Slave):
         self._real_getters: list = []
         self._real_setters: list = []
         self._real_attributes: list = []  # plain attribute name per value reference, or None
-        self._readers: dict[tuple[int, ...], object] = {}
-        self._writers: dict[tuple[int, ...], tuple[str, ...] | None] = {}
+        self._readers: dict[tuple[int, ...], Callable] = {}  # compiled get_real per key
+        self._writers: dict[tuple[int, ...], Callable] = {}  # compiled set_real per key
         self._units: dict[int, str] = {}
         self._declared: dict[int, Variable] = {}
         self._declare_storage()
@@ -241,8 +242,9 @@ class ModelSlave(Fmi2Slave):
                 self._real_attributes.append(None)
             self._real_getters[reference] = getter
             self._real_setters[reference] = setter
-            if "[" not in variable.name and not hasattr(type(self), variable.name):
-                self._real_attributes[reference] = variable.name  # held in self.__dict__
+            name = variable.name
+            if name.isidentifier() and not iskeyword(name) and not hasattr(type(self), name):
+                self._real_attributes[reference] = name  # a plain instance attribute
             if variable.unit:
                 self._units[reference] = variable.unit
 
@@ -265,65 +267,60 @@ class ModelSlave(Fmi2Slave):
 
     # -- hot path: no per-call type checks ------------------------------------------------
     # An importer reads and writes the same value references at every step, so each
-    # distinct tuple of them is compiled once: an operator.attrgetter reads all values in
-    # one C call, a dict.update of the instance dictionary writes them; this halves the
-    # Python side of fmi2GetReal/fmi2SetReal (docs/performance.md).
+    # distinct tuple of them is compiled once into a function of plain attribute accesses
+    # (``return [self.x, self.y]``, ``self.V_x, self.V_y = values``), as dataclasses
+    # generate ``__init__``: 0.15 instead of 0.53 us for the plant's 11 outputs, 0.15
+    # instead of 0.66 us for a controller's 6 inputs (docs/performance.md).
     def get_real(self, vrs):
         key = tuple(vrs)
         try:
             read = self._readers[key]
         except KeyError:
-            read = self._compile_reader(key)
-        return list(read(self))
+            read = self._compile_accessor(key, self._readers, "read")
+        return read(self)
 
     def set_real(self, vrs, values):
         key = tuple(vrs)
         try:
-            names = self._writers[key]
+            write = self._writers[key]
         except KeyError:
-            names = self._compile_writer(key)
-        if names is not None:  # strict=True would double the cost; the binary sends len(vrs)
-            self.__dict__.update(zip(names, values, strict=False))
+            write = self._compile_accessor(key, self._writers, "write")
+        write(self, values)
+
+    def _compile_accessor(self, key: tuple[int, ...], cache: dict, kind: str):
+        """The function reading (``read(self) -> list``) or writing the Reals of ``key``.
+
+        Plain attributes are accessed directly; a matrix element through its getter or
+        setter (``_get3()``, ``_set3(value)``), bound in the function's namespace.
+        """
+        table = self._real_getters if kind == "read" else self._real_setters
+        namespace: dict = {}
+        fields, calls = [], []
+        for i, vr in enumerate(key):
+            if not 0 <= vr < len(table) or table[vr] is None:
+                raise KeyError(f"no Real variable with value reference {vr}")
+            name = self._real_attributes[vr]
+            if name is not None:
+                fields.append(f"self.{name}")
+            elif kind == "read":
+                namespace[f"_get{i}"] = table[vr]
+                fields.append(f"_get{i}()")
+            else:
+                namespace[f"_set{i}"] = table[vr]
+                fields.append(f"_value{i}")
+                calls.append(f"    _set{i}(_value{i})\n")
+        if kind == "read":
+            source = f"def read(self):\n    return [{', '.join(fields)}]\n"
+        elif key:  # tuple unpacking also checks that len(values) == len(vrs)
+            source = f"def write(self, values):\n    {', '.join(fields)}, = values\n"
+            source += "".join(calls)
         else:
-            setters = self._real_setters
-            for vr, value in zip(vrs, values, strict=True):
-                setters[vr](value)
-
-    def _compile_reader(self, key: tuple[int, ...]):
-        """A callable ``read(self)`` returning the values of ``key`` as a tuple."""
-        names = [self._attribute(vr) for vr in key]
-        if len(names) > 1 and None not in names:
-            read = attrgetter(*names)
-        else:  # one value (attrgetter would not return a tuple) or a matrix element
-            getters = tuple(self._real_getters[vr] for vr in key)
-            if None in getters:
-                raise KeyError(f"no Real variable with value reference in {list(key)}")
-
-            def read(_slave, getters=getters):
-                return tuple(get() for get in getters)
-
-        if len(self._readers) < MAX_COMPILED_ACCESSORS:
-            self._readers[key] = read
-        return read
-
-    def _compile_writer(self, key: tuple[int, ...]) -> tuple[str, ...] | None:
-        """The attribute names of ``key``, or None if a setter must run (matrix element)."""
-        names = tuple(self._attribute(vr) for vr in key)
-        if None in names:
-            if any(self._setter(vr) is None for vr in key):
-                raise KeyError(f"no Real variable with value reference in {list(key)}")
-            names = None
-        if len(self._writers) < MAX_COMPILED_ACCESSORS:
-            self._writers[key] = names
-        return names
-
-    def _attribute(self, vr: int) -> str | None:
-        attributes = self._real_attributes
-        return attributes[vr] if 0 <= vr < len(attributes) else None
-
-    def _setter(self, vr: int):
-        setters = self._real_setters
-        return setters[vr] if 0 <= vr < len(setters) else None
+            source = "def write(self, values):\n    pass\n"
+        exec(source, namespace)  # only checked identifiers (_register) and indices
+        accessor = namespace[kind]
+        if len(cache) < MAX_COMPILED_ACCESSORS:
+            cache[key] = accessor
+        return accessor
 
     # -- model description ----------------------------------------------------------------
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
