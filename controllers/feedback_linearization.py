@@ -34,7 +34,12 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from controllers.estimator import NOMINAL_PLANT, axis_estimators, design_estimator, rk4_transition
+from controllers.estimator import (
+    NOMINAL_PLANT,
+    TransitionCache,
+    axis_estimators,
+    design_estimator,
+)
 from controllers.linear_model import NominalPlant
 
 #: ITAE coefficients of s^4 + 2.1 w s^3 + 3.4 w^2 s^2 + 2.7 w^3 s + w^4 (4.58).
@@ -361,12 +366,12 @@ class OutputTrackingMrac:
     """
 
     def __init__(self, omega_m: float, T_bar: ArrayLike, T: ArrayLike):
-        self._A_m, self._B_m = itae_ramp_matrices(omega_m)
+        A_m, B_m = itae_ramp_matrices(omega_m)
         self._T_bar = tuple(float(value) for value in T_bar)
         self._T = tuple(float(value) for value in T)
-        self._transitions: dict[float, tuple[float, ...]] = {}
+        self._transitions = TransitionCache(A_m, B_m)
         self._h = 0.0
-        self._phi = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+        self._rows = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # rows of [Phi | Gamma] for h
         self.reset()
 
     def reset(self) -> None:
@@ -375,19 +380,10 @@ class OutputTrackingMrac:
         self.x_m_dot = 0.0
         self.K_I = [0.0, 0.0, 0.0, 0.0]
 
-    def _use_step(self, h: float) -> None:
-        phi = self._transitions.get(h)
-        if phi is None:
-            Phi, Gamma = rk4_transition(self._A_m, self._B_m, h)
-            phi = (*(float(v) for v in Phi.ravel()), *(float(v) for v in Gamma.ravel()))
-            self._transitions[h] = phi
-        self._phi = phi
-        self._h = h
-
     def step(self, r: float, output: float, h: float) -> float:
         """New input v for reference ``r`` [m] and tracked output [m]; advances over ``h``."""
         if h != self._h:
-            self._use_step(h)
+            self._rows, self._h = self._transitions.rows(h), h
         x_m, x_m_dot = self.x_m, self.x_m_dot
         e = x_m - output
         t0, t1, t2, t3 = self._T_bar
@@ -405,7 +401,7 @@ class OutputTrackingMrac:
         K_I[1] += eh * x_m_dot * T1
         K_I[2] += eh * r * T2
         K_I[3] += eh * e * T3
-        p00, p01, p10, p11, g0, g1 = self._phi
+        (p00, p01, g0), (p10, p11, g1) = self._rows
         self.x_m = p00 * x_m + p01 * x_m_dot + g0 * r
         self.x_m_dot = p10 * x_m + p11 * x_m_dot + g1 * r
         return v

@@ -25,7 +25,12 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from controllers.estimator import NOMINAL_PLANT, axis_estimators, design_estimator, rk4_transition
+from controllers.estimator import (
+    NOMINAL_PLANT,
+    TransitionCache,
+    axis_estimators,
+    design_estimator,
+)
 from controllers.feedback_linearization import (
     OMEGA_N_REFERENCE,
     itae_ramp_matrices,
@@ -314,10 +319,9 @@ class MracTrackingAxis:
         self._gamma_angle = _floats(gamma_angle, 3)
         self._initial = (*_floats(K_x, 2), *_floats(K_psi, 2), float(K_r))
         A_m, B_m = itae_ramp_matrices(omega_n)
-        self._A_m, self._B_m = A_m, B_m
-        self._transitions: dict[float, tuple[float, ...]] = {}
+        self._transitions = TransitionCache(A_m, B_m)
         self._h = 0.0
-        self._phi = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+        self._rows = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # rows of [Phi | Gamma] for h
         self.reset()
 
     def reset(self) -> None:
@@ -326,21 +330,12 @@ class MracTrackingAxis:
         self.x_m = 0.0
         self.x_m_dot = 0.0
 
-    def _use_step(self, h: float) -> None:
-        phi = self._transitions.get(h)
-        if phi is None:
-            Phi, Gamma = rk4_transition(self._A_m, self._B_m, h)
-            phi = (*(float(v) for v in Phi.ravel()), *(float(v) for v in Gamma.ravel()))
-            self._transitions[h] = phi
-        self._phi = phi
-        self._h = h
-
     def step(
         self, angle: float, rate: float, position: float, velocity: float, r: float, h: float
     ) -> float:
         """Voltage [V] for the state and reference ``r`` [m]; advances model and gains."""
         if h != self._h:
-            self._use_step(h)
+            self._rows, self._h = self._transitions.rows(h), h
         K = self.K
         u = K[4] * r + K[0] * position + K[1] * velocity + K[2] * angle + K[3] * rate  # (4.81)
         x_m, x_m_dot = self.x_m, self.x_m_dot
@@ -354,7 +349,7 @@ class MracTrackingAxis:
         g, g1, g2 = self._gamma_angle
         K[2] += s_angle * g1 * angle  # (4.87)
         K[3] += s_angle * g2 * rate
-        p00, p01, p10, p11, b0, b1 = self._phi
+        (p00, p01, b0), (p10, p11, b1) = self._rows
         self.x_m = p00 * x_m + p01 * x_m_dot + b0 * r
         self.x_m_dot = p10 * x_m + p11 * x_m_dot + b1 * r
         return u

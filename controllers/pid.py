@@ -32,7 +32,12 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from controllers.estimator import NOMINAL_PLANT, axis_estimators, design_estimator, rk4_transition
+from controllers.estimator import (
+    NOMINAL_PLANT,
+    TransitionCache,
+    axis_estimators,
+    design_estimator,
+)
 from controllers.linear_model import NominalPlant
 
 #: Compensator zeros and poles [z1, z2, p1, p2] [rad/s], 4.2.1.5.
@@ -98,14 +103,14 @@ class PidAxis:
 
     def __init__(self, compensator: ArrayLike, angle_gains: ArrayLike, position_gains: ArrayLike):
         z_1, z_2, p_1, p_2 = (float(v) for v in compensator)  # ValueError unless 4 values
-        self._F, self._G, (self._c0, self._c1) = compensator_matrices(z_1, z_2, p_1, p_2)
+        F, G, (self._c0, self._c1) = compensator_matrices(z_1, z_2, p_1, p_2)
         k_p, k_d, k_i = (float(v) for v in angle_gains)
         self._angle = (k_p, k_d, k_i)
         k_p, k_d, k_i = (float(v) for v in position_gains)
         self._position = (k_p, k_d, k_i)
-        self._transitions: dict[float, tuple[float, ...]] = {}
+        self._transitions = TransitionCache(F, G)
         self._h = 0.0
-        self._phi = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+        self._rows = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # rows of [Phi | Gamma] for h
         self.reset()
 
     def reset(self) -> None:
@@ -114,15 +119,6 @@ class PidAxis:
         self.position_integral = 0.0
         self.w = 0.0
         self.w_dot = 0.0
-
-    def _use_step(self, h: float) -> None:
-        phi = self._transitions.get(h)
-        if phi is None:
-            Phi, Gamma = rk4_transition(self._F, self._G, h)
-            phi = (*(float(v) for v in Phi.ravel()), *(float(v) for v in Gamma.ravel()))
-            self._transitions[h] = phi
-        self._phi = phi
-        self._h = h
 
     def step(
         self, angle: float, rate: float, position: float, velocity: float, r: float, h: float
@@ -133,7 +129,7 @@ class PidAxis:
         estimates [rad, rad/s, m, m/s]; ``r`` the reference position [m].
         """
         if h != self._h:
-            self._use_step(h)
+            self._rows, self._h = self._transitions.rows(h), h
         kp, kd, ki = self._angle
         pid_angle = -(kp * angle + kd * rate) + ki * self.angle_integral
         w, w_dot = self.w, self.w_dot
@@ -141,7 +137,7 @@ class PidAxis:
         kp, kd, ki = self._position
         error = r - position
         V = compensated + kp * error - kd * velocity + ki * self.position_integral
-        p00, p01, p10, p11, g0, g1 = self._phi
+        (p00, p01, g0), (p10, p11, g1) = self._rows
         self.w = p00 * w + p01 * w_dot + g0 * pid_angle
         self.w_dot = p10 * w + p11 * w_dot + g1 * pid_angle
         self.angle_integral -= h * angle
