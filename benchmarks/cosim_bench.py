@@ -40,6 +40,7 @@ TARGETS = (
     ("master_realtime_factor", "simulation loop, real-time factor (a)", 25.0, "min"),
     ("process_wall_time_s", "`cosim run --no-plot` process [s]", 6.0, "max"),
     ("libcosim_over_master", "libcosim / our master (b)/(a)", 5.0, "min"),
+    ("libcosim_no_observer_over_master", "libcosim without observer / ours (b')/(a)", 5.0, "min"),
     ("master_over_direct", "FMI-coupled / direct-call (a)/(c)", 3.0, "max"),
     ("master_outside_over_inside", "master outside / inside FMU calls", 0.30, "max"),
     ("compare_wall_time_s", "`cosim compare` 8 controllers x 2 circles [s]", 60.0, "max"),
@@ -87,31 +88,104 @@ def _summary(metrics: dict, split_us: dict[str, float]) -> dict:
 
 
 # -- (b) OSP libcosim through the SSP export --------------------------------------------------
-def measure_libcosim(scenario_path: Path, stop_time: float, step: float) -> dict:
-    """Run the SSP export of the scenario in libcosim; ``status`` says why if it cannot."""
+def measure_libcosim(
+    scenario_path: Path, controller: str, stop_time: float, observer: bool = True
+) -> dict:
+    """Run :func:`libcosim_run` in a fresh process (libcosim loads its own FMU copies)."""
+    code = (
+        "import json, sys; from benchmarks.cosim_bench import libcosim_run; print(json.dumps("
+        "libcosim_run(sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4] == 'yes')))"
+    )
+    command = [sys.executable, "-c", code, str(scenario_path), controller, repr(stop_time)]
+    command.append("yes" if observer else "no")
+    completed = subprocess.run(command, capture_output=True, text=True, check=False)
+    lines = [line for line in completed.stdout.splitlines() if line.startswith("{")]
+    if completed.returncode != 0 or not lines:
+        return {
+            "status": f"failed (exit {completed.returncode}): {completed.stderr.strip()[-300:]}"
+        }
+    return json.loads(lines[-1])
+
+
+def libcosim_run(scenario_path: str, controller: str, stop_time: float, observer: bool) -> dict:
+    """Time libcosim's fixed-step master on the same FMUs, start values and connections.
+
+    The system comes from ``cosim export SCENARIO --ssp FILE`` (libcosim's SSP loader);
+    while that command is missing, from the same instances and connections added one by
+    one through libcosim's API (``"source"`` says which).  With ``observer``, a last-value
+    observer keeps the outputs (results can only be read back through an observer; it
+    reads every variable of every FMU at every step); without, libcosim only steps and
+    passes the connected values.  ``status`` says why if it cannot run.
+    """
+    from cosim.scenario import load_scenario
+
+    scenario = load_scenario(scenario_path, controller=controller)
     try:
         from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimObserver import CosimObserver
     except ImportError as error:
         return {"status": f"not run: libcosimpy missing ({error})"}
-    try:
-        from cosim.ssp import export_ssp
-    except ImportError as error:
-        return {"status": f"pending: no SSP export yet (cosim.ssp.export_ssp: {error})"}
+    log_output_level(CosimLogLevel.WARNING)  # its debug log would dominate the time
+    step_ns = round(scenario.step * 1e9)  # libcosim counts time in integer nanoseconds
     with tempfile.TemporaryDirectory(prefix="bench-ssp-") as folder:
-        ssp = Path(folder) / "circle_ramp.ssp"
-        export_ssp(scenario_path, ssp)
-        execution = CosimExecution.from_ssp_file(str(ssp), step_size=step)
+        ssp = Path(folder) / f"{scenario.name}.ssp"
+        command = [*_cosim_command(), "export", str(scenario_path), "--ssp", str(ssp)]
+        exported = subprocess.run(command, capture_output=True, text=True, check=False)
+        if exported.returncode == 0 and ssp.is_file():
+            source = "SSP export (cosim export --ssp)"
+            execution = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
+        else:
+            source = "libcosim API, same instances and connections (SSP export not available)"
+            execution = _libcosim_execution(scenario, step_ns)
+        if observer:
+            last_values = CosimObserver.create_last_value()
+            execution.add_observer(last_values)
         started = time.perf_counter()
-        execution.simulate_until(stop_time)
+        completed = execution.simulate_until(round(stop_time * 1e9))
         wall = time.perf_counter() - started
-        steps = round(stop_time / step)
+    if not completed:
+        return {"status": "failed: libcosim simulate_until returned an error", "source": source}
+    steps = round(stop_time / scenario.step)
     return {
         "status": "ok",
+        "source": source,
+        "observer": "last value" if observer else "none",
         "simulated_time_s": stop_time,
         "wall_time_s": wall,
         "realtime_factor": stop_time / wall,
         "us_per_step": 1e6 * wall / steps,
     }
+
+
+def _libcosim_execution(scenario, step_ns: int):
+    """The scenario's four FMUs, start values and CONNECTIONS in a libcosim execution."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    from cosim.build import build_all, default_fmu_dir
+    from cosim.run import CONNECTIONS, system_instances
+
+    execution = CosimExecution.from_step_size(step_ns)
+    slaves = {}
+    for instance in system_instances(scenario, build_all(default_fmu_dir())):
+        index = execution.add_local_slave(CosimLocalSlave(str(instance.path), instance.name))
+        references = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+        for name, value in instance.start_values.items():
+            if isinstance(value, str):
+                execution.string_initial_value(index, references[name], value)
+            else:
+                execution.real_initial_value(index, references[name], float(value))
+        slaves[instance.name] = (index, references)
+    for connection in CONNECTIONS:
+        source, output, target, input_ = connection.split()
+        execution.connect_real_variables(
+            slaves[source][0],
+            slaves[source][1][output],
+            slaves[target][0],
+            slaves[target][1][input_],
+        )
+    return execution
 
 
 # -- the whole process and cosim compare -------------------------------------------------------
@@ -204,7 +278,11 @@ def _per_call(call, calls: int) -> float:
 
 # -- report ---------------------------------------------------------------------------------
 def run_benchmark(
-    repeat: int = 1, libcosim: bool = True, compare: bool = False, process: bool = True
+    repeat: int = 1,
+    libcosim: bool = True,
+    compare: bool = False,
+    process: bool = True,
+    libcosim_stop_time: float | None = None,
 ) -> dict:
     """Measure everything and return the JSON-ready report."""
     from cosim.build import build_all, default_fmu_dir
@@ -233,7 +311,11 @@ def run_benchmark(
         report["master"]["max_abs_psi_deg"] == report["direct"]["max_abs_psi_deg"]
     )
     if libcosim:
-        report["libcosim"] = measure_libcosim(SCENARIO, scenario.stop_time, scenario.step)
+        stop = scenario.stop_time if libcosim_stop_time is None else libcosim_stop_time
+        report["libcosim"] = measure_libcosim(SCENARIO, scenario.controller_id, stop)
+        report["libcosim_no_observer"] = measure_libcosim(
+            SCENARIO, scenario.controller_id, stop, observer=False
+        )
     if process:
         report["process"] = measure_process(SCENARIO, repeat)
     if compare:
@@ -267,6 +349,9 @@ def _values(report: dict) -> dict:
     libcosim = report.get("libcosim", {})
     if libcosim.get("status") == "ok":
         values["libcosim_over_master"] = libcosim["us_per_step"] / master["us_per_step"]
+    bare = report.get("libcosim_no_observer", {})
+    if bare.get("status") == "ok":
+        values["libcosim_no_observer_over_master"] = bare["us_per_step"] / master["us_per_step"]
     if report.get("process", {}).get("status") == "ok":
         values["process_wall_time_s"] = report["process"]["wall_time_s"]
     if report.get("compare", {}).get("status") == "ok":
@@ -285,15 +370,24 @@ def format_report(report: dict) -> str:
     ]
     rows = [("(a) our master", report["master"]), ("(c) direct calls, no FMI", report["direct"])]
     libcosim = report.get("libcosim")
+    bare = report.get("libcosim_no_observer")
+    if bare is not None and bare.get("status") == "ok":
+        rows.insert(1, ("(b') libcosim, no observer", bare))
     if libcosim is not None and libcosim.get("status") == "ok":
-        rows.insert(1, (f"(b) libcosim ({libcosim['simulated_time_s']:g} s)", libcosim))
+        rows.insert(1, ("(b) libcosim", libcosim))
     for label, row in rows:
         lines.append(
             f"{label:<28}{row['wall_time_s']:>10.3f}{row['realtime_factor']:>13.1f}"
             f"{row['us_per_step']:>10.2f}"
         )
-    if libcosim is not None and libcosim.get("status") != "ok":
-        lines.append(f"(b) libcosim: {libcosim['status']}")
+    if libcosim is not None:
+        if libcosim.get("status") == "ok":
+            lines.append(
+                f"(b) {libcosim['simulated_time_s']:g} s simulated, system from "
+                f"{libcosim['source']}"
+            )
+        else:
+            lines.append(f"(b) libcosim: {libcosim['status']}")
     if report.get("process", {}).get("status") == "ok":
         lines.append(
             f"{'`cosim run --no-plot` process':<28}{report['process']['wall_time_s']:>10.3f}"
@@ -347,6 +441,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-libcosim", action="store_true", help="skip (b), OSP libcosim")
     parser.add_argument(
+        "--libcosim-stop-time",
+        type=float,
+        metavar="S",
+        help="simulate only S seconds in libcosim (default: the whole scenario); compared per step",
+    )
+    parser.add_argument(
         "--no-process", action="store_true", help="skip timing the `cosim run` process"
     )
     parser.add_argument(
@@ -366,6 +466,7 @@ def run_from_arguments(args: argparse.Namespace) -> int:
         libcosim=not args.no_libcosim,
         compare=args.compare,
         process=not args.no_process,
+        libcosim_stop_time=args.libcosim_stop_time,
     )
     print(format_report(report))
     args.json.parent.mkdir(parents=True, exist_ok=True)
