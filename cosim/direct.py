@@ -79,7 +79,7 @@ class DirectResult:
     profile: dict[str, float] | None
 
 
-def initialised_shells(scenario: Scenario, start_time: float = 0.0) -> dict:
+def initialised_shells(scenario: Scenario, start_time: float = 0.0) -> tuple[dict, dict]:
     """The four FMU shell objects, given their start values and initialised, without FMI.
 
     Parameters
@@ -91,15 +91,17 @@ def initialised_shells(scenario: Scenario, start_time: float = 0.0) -> dict:
 
     Returns
     -------
-    dict
+    shells : dict
         Instance name (``plant``, ``camera``, ``controller``, ``reference``) -> the shell
         after ``exit_initialization_mode``; its pure model is ``.model``, ``.law`` or
         ``.parameters``.
+    periods : dict
+        Instance name -> communication period [s] under the master, None for every step.
     """
     specs = fmu_specs()
     fmu_dir = default_fmu_dir()
     paths = {identifier: fmu_dir / f"{identifier}.fmu" for identifier in specs}
-    shells = {}
+    shells, periods = {}, {}
     for instance in system_instances(scenario, paths):
         component = scenario.components[instance.name]
         if component.fmu is not None:
@@ -116,7 +118,8 @@ def initialised_shells(scenario: Scenario, start_time: float = 0.0) -> dict:
         shell.enter_initialization_mode()
         shell.exit_initialization_mode()
         shells[instance.name] = shell
-    return shells
+        periods[instance.name] = instance.period
+    return shells, periods
 
 
 def run_direct(
@@ -146,10 +149,10 @@ def run_direct(
     if scenario.algorithm != "gauss-seidel":
         raise ValueError("the direct baseline implements the Gauss-Seidel master only")
     assert ORDER == ("camera", "controller", "plant", "reference"), "loop below hard-wires it"
-    shells = initialised_shells(scenario)
+    shells, periods = initialised_shells(scenario)
     h = scenario.step
     n_steps = round(scenario.stop_time / h)
-    camera_every = round(shells["camera"].period / h)
+    camera_every = round((periods["camera"] or h) / h)  # as the master schedules it
     record_every = round(scenario.output_interval / h)
     columns, wall_time, steps, fall_time, timers = _loop(
         shells, h, n_steps, camera_every, record_every, scenario.fall_limit, profile
