@@ -4,17 +4,31 @@ Each FMU bundles its slave script, the pure-model package it calls, the shared g
 (``cosim/slave.py``) and, for controllers, ``parameters.json`` with the gains designed
 from the thesis's weights.  A SHA-256 digest of all of that is stored inside the FMU
 (``resources/build-digest.txt``); an FMU whose digest matches the sources is not rebuilt.
+
+After pythonfmu has written the archive, two things are added to it:
+
+* ``documentation/``: the readme of ``docs/fmus/<model identifier>/`` followed by tables of
+  every variable (unit, start value, range) rendered from the FMU's own model description,
+  as ``readme.md`` and ``index.html``, plus the reference result files of that folder;
+* the Linux binary gets ``libpython`` as a NEEDED library and the build interpreter's
+  library folder as RUNPATH (with the ``patchelf`` executable of the PyPI wheel), so that
+  a host that is not a Python process can load it (pythonfmu leaves the Python symbols
+  unresolved: upstream PythonFMU issues #192 and #202).
 """
 
 from __future__ import annotations
 
 import hashlib
+import html
 import importlib
 import json
 import os
 import shutil
+import subprocess
 import sys
+import sysconfig
 import tempfile
+import xml.etree.ElementTree as ElementTree
 import zipfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -31,6 +45,10 @@ SOURCE_ROOT = Path(__file__).resolve().parents[1]
 DIGEST_FILE = "build-digest.txt"
 #: The glue bundled into every FMU as package ``cosim`` (nothing else of the master).
 GLUE_FILES = ("slave.py",)
+#: Per-FMU readme sources and reference results: ``docs/fmus/<model identifier>/``.
+DOCS_ROOT = SOURCE_ROOT / "docs" / "fmus"
+#: The Linux binary inside an FMU, relative to the archive root.
+LINUX_BINARY = "binaries/linux64/{model_identifier}.so"
 
 
 @dataclass(frozen=True)
@@ -112,8 +130,11 @@ def source_digest(spec: FmuSpec) -> str:
     """
     digest = hashlib.sha256()
     digest.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
+    digest.update(f"libpython {libpython()}\n".encode())
     files = [spec.script_path, *(SOURCE_ROOT / "cosim" / name for name in GLUE_FILES)]
     files += _package_files(spec.package, spec.script_path)
+    files += _documentation_sources(spec.model_identifier)
+    files.append(Path(__file__))  # the post-processing below is part of every FMU
     for path in files:
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
@@ -194,8 +215,148 @@ def build_spec(spec: FmuSpec, out_dir: Path | str | None, force: bool) -> tuple[
             )
         finally:
             sys.path[:] = saved_path
-        os.replace(built, target)  # atomic: never a half-written FMU in out_dir
+        finished = Path(temp) / "finished.fmu"
+        _post_process(spec.model_identifier, Path(built), finished, Path(temp))
+        os.replace(finished, target)  # atomic: never a half-written FMU in out_dir
     return target, True
+
+
+# -- post-processing of the archive pythonfmu wrote -----------------------------------------
+def libpython() -> tuple[str, str] | None:
+    """The shared libpython of the build interpreter: ``(soname, folder)``.
+
+    None if this Python was built without ``--enable-shared`` (there is then no libpython
+    to link; the FMUs still load in Python hosts).
+    """
+    soname = sysconfig.get_config_var("INSTSONAME") or ""
+    folder = sysconfig.get_config_var("LIBDIR") or ""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED") or ".so" not in soname:
+        return None
+    return soname, folder
+
+
+def patchelf_executable() -> str:
+    """Path of ``patchelf`` (from the PyPI wheel beside this interpreter, else on PATH)."""
+    beside = Path(sysconfig.get_path("scripts")) / "patchelf"
+    if beside.is_file():
+        return str(beside)
+    found = shutil.which("patchelf")
+    if found is None:
+        raise RuntimeError("patchelf not found: `pip install patchelf` (a dependency of ours)")
+    return found
+
+
+def link_libpython(binary: Path) -> None:
+    """Record libpython as NEEDED and its folder as RUNPATH of the Linux FMU binary.
+
+    RUNPATH (not RPATH) so that ``LD_LIBRARY_PATH`` still overrides it on another machine.
+    Without a shared libpython the binary is left as it is, with a warning.
+    """
+    linked = libpython()
+    if linked is None:
+        print(
+            f"warning: {sys.executable} has no shared libpython; {binary.name} will load "
+            "only in Python hosts",
+            file=sys.stderr,
+        )
+        return
+    soname, folder = linked
+    subprocess.run(
+        [patchelf_executable(), "--add-needed", soname, "--set-rpath", folder, str(binary)],
+        check=True,
+        capture_output=True,
+    )
+
+
+def _documentation_sources(model_identifier: str) -> list[Path]:
+    folder = DOCS_ROOT / model_identifier
+    if not folder.is_dir():
+        return []
+    return sorted(path for path in folder.iterdir() if path.is_file())
+
+
+def _post_process(model_identifier: str, built: Path, target: Path, temp: Path) -> None:
+    """Copy ``built`` to ``target`` with the patched binary and the documentation added."""
+    binary_name = LINUX_BINARY.format(model_identifier=model_identifier)
+    with zipfile.ZipFile(built) as source:
+        binary = temp / "binary.so"
+        binary.write_bytes(source.read(binary_name))
+        link_libpython(binary)
+        description = source.read("modelDescription.xml")
+        with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as archive:
+            for entry in source.infolist():
+                if entry.filename.startswith("documentation/"):
+                    continue
+                data = binary.read_bytes() if entry.filename == binary_name else source.read(entry)
+                archive.writestr(entry, data, zipfile.ZIP_DEFLATED)
+            for name, data in fmu_documentation(model_identifier, description).items():
+                archive.writestr(f"documentation/{name}", data)
+
+
+def fmu_documentation(model_identifier: str, model_description: bytes) -> dict[str, bytes]:
+    """The files of an FMU's ``documentation/`` folder.
+
+    Parameters
+    ----------
+    model_identifier : str
+    model_description : bytes
+        The FMU's modelDescription.xml (the variable tables are rendered from it, so they
+        always state the FMU's real start values, including baked gains).
+
+    Returns
+    -------
+    dict
+        File name -> content: ``readme.md``, ``index.html`` and the reference result files
+        of ``docs/fmus/<model_identifier>/``.
+    """
+    root = ElementTree.fromstring(model_description)
+    rows = []
+    for variable in root.find("ModelVariables"):
+        typed = variable[0]
+        rows.append(
+            (
+                variable.get("name"),
+                variable.get("causality", "local"),
+                typed.tag,
+                typed.get("unit", ""),
+                typed.get("start", ""),
+                typed.get("min", ""),
+                typed.get("max", ""),
+                variable.get("description", ""),
+            )
+        )
+    header = ("name", "causality", "type", "unit", "start", "min", "max", "description")
+    sources = _documentation_sources(model_identifier)
+    readme = DOCS_ROOT / model_identifier / "readme.md"
+    text = readme.read_text() if readme.is_file() else f"# {model_identifier}\n"
+    text = text.rstrip() + "\n\n"
+    html_tables = []
+    for causality in ("input", "output", "parameter", "local"):
+        selected = [row for row in rows if row[1] == causality]
+        if not selected:
+            continue
+        title = f"{causality.capitalize()}s"
+        text += f"## {title}\n\n| {' | '.join(header)} |\n|{'---|' * len(header)}\n"
+        text += "".join(f"| {' | '.join(c.replace('|', '/') for c in row)} |\n" for row in selected)
+        text += "\n"
+        cells = "".join(
+            "<tr>" + "".join(f"<td>{html.escape(cell)}</td>" for cell in row) + "</tr>\n"
+            for row in selected
+        )
+        heads = "".join(f"<th>{name}</th>" for name in header)
+        html_tables.append(f"<h2>{title}</h2>\n<table>\n<tr>{heads}</tr>\n{cells}</table>")
+    page = (
+        f'<!DOCTYPE html>\n<html><head><meta charset="utf-8"><title>{model_identifier}</title>'
+        "</head><body>\n"
+        f"<pre>{html.escape(readme.read_text() if readme.is_file() else model_identifier)}</pre>\n"
+        + "\n".join(html_tables)
+        + "\n</body></html>\n"
+    )
+    files = {"readme.md": text.encode(), "index.html": page.encode()}
+    for path in sources:
+        if path.name != "readme.md":
+            files[path.name] = path.read_bytes()
+    return files
 
 
 def build_all(

@@ -1,0 +1,310 @@
+"""FMI 2.0 compliance and interoperability checks of our FMUs (``cosim check``).
+
+For each FMU:
+
+* ``fmpy``: ``fmpy.validation.validate_fmu`` (XSD, names, ModelStructure, start values,
+  causality/variability, units);
+* ``xsd`` and ``semantic``: fmu-manipulation-toolbox's checkers, as ``fmutool -check`` runs
+  them (the FMI 2.0 XSD, and the rules the XSD cannot express, FMI 2.0 sections 2.2.7/2.2.8);
+* ``master`` and ``libcosim``: a smoke run (load, instantiate, set up, initialise, a few
+  ``doStep`` calls, read every Real output and require it finite, terminate, free) in our
+  master's FMU wrapper (fmpy) and in OSP libcosim (libcosimpy).
+
+Each smoke run happens in a fresh Python process of its own (``python -m cosim.check
+--smoke master|libcosim FMU``): all pythonfmu FMUs of one process share one interpreter
+(DESIGN.md section 7), so only a fresh process shows that an FMU runs the code it carries,
+and a crash of one importer takes down only that cell of the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import subprocess
+import sys
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+CHECKS = ("fmpy", "xsd", "semantic", "master", "libcosim")
+#: Macro steps of a smoke run (at the FMU's own step, see :func:`smoke_step`).
+SMOKE_STEPS = 10
+#: Seconds a smoke-run process may take before it counts as hung.
+SMOKE_TIMEOUT_S = 120.0
+NANOSECONDS = 1_000_000_000  # libcosim's time unit
+
+
+class FmuInputError(ValueError):
+    """The file given is not an FMU (missing, unreadable, no modelDescription.xml)."""
+
+
+@dataclass
+class FmuCheck:
+    """Results of the checks of one FMU.
+
+    Attributes
+    ----------
+    path : Path
+    failures : dict
+        Check name (one of :data:`CHECKS`) -> list of problems; empty list = passed.
+    notes : dict
+        Check name -> short text shown for a passed check (e.g. the outputs read).
+    """
+
+    path: Path
+    failures: dict[str, list[str]] = field(default_factory=dict)
+    notes: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        return all(not problems for problems in self.failures.values())
+
+
+def require_fmu(path: Path) -> None:
+    """Raise :class:`FmuInputError` unless ``path`` is a zip holding a modelDescription.xml."""
+    if not path.is_file():
+        raise FmuInputError(f"{path}: no such file")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            archive.getinfo("modelDescription.xml")
+    except zipfile.BadZipFile:
+        raise FmuInputError(f"{path}: not an FMU (not a zip archive)") from None
+    except KeyError:
+        raise FmuInputError(f"{path}: not an FMU (no modelDescription.xml)") from None
+
+
+# -- validators ------------------------------------------------------------------------------
+def validate_with_fmpy(path: Path) -> list[str]:
+    """Problems ``fmpy validate`` finds in the FMU (empty if none)."""
+    from fmpy.validation import validate_fmu
+
+    return [str(problem) for problem in validate_fmu(str(path))]
+
+
+class _ErrorCollector(logging.Handler):
+    def __init__(self):
+        super().__init__(level=logging.ERROR)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+def validate_with_fmutool(path: Path) -> dict[str, list[str]]:
+    """Errors of fmu-manipulation-toolbox's XSD and semantic checkers.
+
+    Returns
+    -------
+    dict
+        ``{"xsd": [...], "semantic": [...]}``, the error messages each checker logged.
+    """
+    from fmu_manipulation_toolbox.checker import OperationGenericCheck, OperationSemanticCheck
+    from fmu_manipulation_toolbox.operations import FMU
+
+    logger = logging.getLogger("fmu_manipulation_toolbox")
+    results = {}
+    with FMU(str(path)) as fmu:
+        for name, checker in (
+            ("xsd", OperationGenericCheck()),
+            ("semantic", OperationSemanticCheck()),
+        ):
+            collector = _ErrorCollector()
+            logger.addHandler(collector)
+            try:
+                fmu.apply_operation(checker)
+            finally:
+                logger.removeHandler(collector)
+            results[name] = collector.messages
+    return results
+
+
+# -- smoke runs (each in a process of its own) ------------------------------------------------
+def smoke_step(model_description) -> float:
+    """Communication step of a smoke run [s].
+
+    The FMU's DefaultExperiment stepSize if it has one, else the start value of a
+    ``period`` parameter (the camera's sampling period), else 1 ms (the master's step).
+    """
+    experiment = model_description.defaultExperiment
+    if experiment is not None and experiment.stepSize:
+        return float(experiment.stepSize)
+    for variable in model_description.modelVariables:
+        if variable.name == "period" and variable.causality == "parameter" and variable.start:
+            return float(variable.start)
+    return 0.001
+
+
+def _real_outputs(model_description) -> list:
+    return [
+        v for v in model_description.modelVariables if v.causality == "output" and v.type == "Real"
+    ]
+
+
+def _finite_outputs(values: dict[str, float], step: float) -> str:
+    bad = [name for name, value in values.items() if not math.isfinite(value)]
+    if bad:
+        raise RuntimeError(f"non-finite outputs after {SMOKE_STEPS} steps: {', '.join(bad)}")
+    return f"{len(values)} outputs finite after {SMOKE_STEPS} x {step:g} s"
+
+
+def smoke_run_master(path: Path) -> str:
+    """Load, initialise, step, read and terminate the FMU through :class:`cosim.fmi.FmuInstance`.
+
+    Returns
+    -------
+    str
+        A one-line summary; raises on any failure.
+    """
+    import fmpy
+
+    from cosim.fmi import FmuInstance
+
+    description = fmpy.read_model_description(str(path))
+    step = smoke_step(description)
+    outputs = _real_outputs(description)
+    instance = FmuInstance(path, "smoke", model_description=description)
+    try:
+        instance.initialize(0.0, SMOKE_STEPS * step)
+        for k in range(SMOKE_STEPS):
+            instance.fmu.doStep(currentCommunicationPoint=k * step, communicationStepSize=step)
+        values = dict(
+            zip(
+                [v.name for v in outputs],
+                instance.get_reals([v.name for v in outputs]),
+                strict=True,
+            )
+        )
+    finally:
+        instance.close()
+    return _finite_outputs(values, step)
+
+
+def smoke_run_libcosim(path: Path) -> str:
+    """The same smoke run in OSP libcosim (libcosimpy), with its fixed-step algorithm."""
+    import fmpy
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.WARNING)
+    description = fmpy.read_model_description(str(path))
+    step = smoke_step(description)
+    step_ns = round(step * NANOSECONDS)
+    execution = CosimExecution.from_step_size(step_size=step_ns)
+    slave = CosimLocalSlave(fmu_path=str(path.resolve()), instance_name="smoke")
+    if not slave.ptr():
+        raise RuntimeError("libcosim could not load the FMU")
+    index = execution.add_local_slave(local_slave=slave)
+    if index < 0:
+        raise RuntimeError("libcosim could not instantiate the FMU")
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer=observer)
+    if not execution.simulate_until(target_time=SMOKE_STEPS * step_ns):
+        raise RuntimeError(f"simulate_until failed: {execution.status().error_code}")
+    references = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+    outputs = [v.name for v in _real_outputs(description)]
+    read = observer.last_real_values(index, [references[name] for name in outputs])
+    return _finite_outputs(dict(zip(outputs, read, strict=True)), step)
+
+
+SMOKE_RUNS = {"master": smoke_run_master, "libcosim": smoke_run_libcosim}
+
+
+def smoke_in_subprocess(kind: str, path: Path) -> tuple[bool, str]:
+    """Run smoke run ``kind`` on ``path`` in a fresh Python process.
+
+    Returns
+    -------
+    (bool, str)
+        Whether it passed, and its summary or error (the last line the process wrote).
+    """
+    command = [sys.executable, "-m", "cosim.check", "--smoke", kind, str(path.resolve())]
+    try:
+        done = subprocess.run(
+            command,
+            capture_output=True,
+            text=True,
+            timeout=SMOKE_TIMEOUT_S,
+            stdin=subprocess.DEVNULL,
+        )
+    except subprocess.TimeoutExpired:
+        return False, f"no answer within {SMOKE_TIMEOUT_S:g} s"
+    for line in reversed(done.stdout.splitlines()):
+        if line.startswith("{"):
+            answer = json.loads(line)
+            return answer["ok"], answer["text"]
+    tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
+    return False, f"process ended with code {done.returncode}: {tail}"
+
+
+# -- all checks ---------------------------------------------------------------------------------
+def check_fmu(path: Path, checks: tuple[str, ...] = CHECKS) -> FmuCheck:
+    """Run ``checks`` (a subset of :data:`CHECKS`) on one FMU."""
+    require_fmu(path)
+    result = FmuCheck(path)
+    if "fmpy" in checks:
+        result.failures["fmpy"] = _guarded(validate_with_fmpy, path)
+    if "xsd" in checks or "semantic" in checks:
+        try:
+            found = validate_with_fmutool(path)
+        except Exception as error:  # noqa: BLE001 - a crashing validator is a failed check
+            found = {"xsd": [f"fmutool failed: {error}"], "semantic": [f"fmutool failed: {error}"]}
+        for name in ("xsd", "semantic"):
+            if name in checks:
+                result.failures[name] = found[name]
+    for kind in ("master", "libcosim"):
+        if kind in checks:
+            ok, text = smoke_in_subprocess(kind, path)
+            result.failures[kind] = [] if ok else [text]
+            if ok:
+                result.notes[kind] = text
+    return result
+
+
+def _guarded(function, path: Path) -> list[str]:
+    try:
+        return function(path)
+    except Exception as error:  # noqa: BLE001 - a crashing validator is a failed check
+        return [f"{type(error).__name__}: {error}"]
+
+
+def format_table(results: list[FmuCheck], checks: tuple[str, ...] = CHECKS) -> str:
+    """The result table (one row per FMU, one column per check), then every problem found."""
+    width = max([len("FMU")] + [len(r.path.name) for r in results])
+    lines = [(f"{'FMU':<{width}}  " + "  ".join(f"{name:<8}" for name in checks)).rstrip()]
+    lines.append("-" * len(lines[0]))
+    for result in results:
+        cells = []
+        for name in checks:
+            problems = result.failures.get(name)
+            cells.append("-" if problems is None else ("ok" if not problems else "FAIL"))
+        row = f"{result.path.name:<{width}}  " + "  ".join(f"{c:<8}" for c in cells)
+        lines.append(row.rstrip())
+    passed = sum(result.passed for result in results)
+    lines.append(f"{passed} of {len(results)} FMUs passed every check")
+    for result in results:
+        for name in checks:
+            for problem in result.failures.get(name) or []:
+                lines.append(f"{result.path.name}: {name}: {problem}")
+    return "\n".join(lines)
+
+
+def _smoke_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cosim.check")
+    parser.add_argument("--smoke", choices=sorted(SMOKE_RUNS), required=True)
+    parser.add_argument("fmu", type=Path)
+    args = parser.parse_args(argv)
+    try:
+        answer = {"ok": True, "text": SMOKE_RUNS[args.smoke](args.fmu)}
+    except Exception as error:  # noqa: BLE001 - reported to the parent as a failed check
+        answer = {"ok": False, "text": f"{type(error).__name__}: {error}".strip()}
+    sys.stdout.write("\n" + json.dumps(answer) + "\n")
+    sys.stdout.flush()
+    return 0 if answer["ok"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(_smoke_main(sys.argv[1:]))
