@@ -1,0 +1,114 @@
+"""`cosim check`: the validators and both smoke runs, on our FMUs and on broken ones."""
+
+from __future__ import annotations
+
+import re
+import zipfile
+from pathlib import Path
+
+import fmpy
+import pytest
+
+from cosim.build import LINUX_BINARY, build_all, fmu_specs
+from cosim.check import CHECKS, check_fmu
+from cosim.cli import main
+
+pytest.importorskip("libcosimpy")
+pytest.importorskip("fmu_manipulation_toolbox")
+
+
+def _rewrite(fmu: Path, target: Path, replace: dict[str, bytes | None]) -> Path:
+    """Copy ``fmu`` to ``target`` with some entries replaced (None: removed)."""
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(target, "w") as copy:
+        for entry in source.infolist():
+            if entry.filename in replace:
+                if replace[entry.filename] is not None:
+                    copy.writestr(entry, replace[entry.filename])
+            else:
+                copy.writestr(entry, source.read(entry))
+    return target
+
+
+def _description(fmu: Path) -> str:
+    with zipfile.ZipFile(fmu) as archive:
+        return archive.read("modelDescription.xml").decode()
+
+
+@pytest.fixture(scope="module")
+def shipped(fmu_dir) -> dict[str, Path]:
+    return build_all(fmu_dir)
+
+
+def test_check_passes_on_every_fmu_we_ship(shipped, capsys):
+    assert set(shipped) == set(fmu_specs())  # plant, camera, reference, eight controllers
+    assert main(["check"]) == 0
+    table = capsys.readouterr().out
+    for identifier in shipped:
+        row = next(line for line in table.splitlines() if line.startswith(f"{identifier}.fmu"))
+        assert row.split()[1:] == ["ok"] * len(CHECKS), row
+    assert f"{len(shipped)} of {len(shipped)} FMUs passed every check" in table
+
+
+def test_an_output_missing_from_initial_unknowns_fails_fmpy(shipped, tmp_path, capsys):
+    text = _description(shipped["Reference"])
+    broken = re.sub(r"<InitialUnknowns>.*?</InitialUnknowns>", "", text, flags=re.S)
+    assert broken != text
+    fmu = _rewrite(
+        shipped["Reference"], tmp_path / "Reference.fmu", {"modelDescription.xml": broken.encode()}
+    )
+    result = check_fmu(fmu, ("fmpy", "xsd", "semantic"))
+    assert result.failures["fmpy"] and not result.failures["xsd"]
+    assert not result.passed
+    assert main(["check", "--only", "fmpy", str(fmu)]) == 1
+    assert "FAIL" in capsys.readouterr().out
+
+
+def test_semantic_and_xsd_violations_are_found(shipped, tmp_path):
+    text = _description(shipped["Reference"])
+    unlisted = re.sub(r"<Outputs>.*?</Outputs>", "<Outputs/>", text, flags=re.S)
+    fmu = _rewrite(
+        shipped["Reference"], tmp_path / "Unlisted.fmu", {"modelDescription.xml": unlisted.encode()}
+    )
+    semantic = check_fmu(fmu, ("semantic",)).failures["semantic"]
+    assert any("r_x" in problem and "<Outputs>" in problem for problem in semantic)
+    bogus = text.replace('causality="output"', 'causality="bogus"', 1)
+    fmu = _rewrite(
+        shipped["Reference"], tmp_path / "Bogus.fmu", {"modelDescription.xml": bogus.encode()}
+    )
+    assert check_fmu(fmu, ("xsd",)).failures["xsd"]
+
+
+def test_an_fmu_whose_binary_cannot_load_fails_both_smoke_runs(shipped, tmp_path):
+    binary = LINUX_BINARY.format(model_identifier="Reference")
+    fmu = _rewrite(shipped["Reference"], tmp_path / "Reference.fmu", {binary: b"not an ELF"})
+    result = check_fmu(fmu, ("master", "libcosim"))
+    assert result.failures["master"] and result.failures["libcosim"]
+    assert check_fmu(fmu, ("fmpy",)).passed  # the model description itself is fine
+
+
+def test_bad_input_exits_2(tmp_path, capsys):
+    text = tmp_path / "notes.fmu"
+    text.write_text("not a zip")
+    assert main(["check", str(text)]) == 2
+    assert "not a zip" in capsys.readouterr().err
+    assert main(["check", str(tmp_path / "missing.fmu")]) == 2
+    assert main(["check", "--only", "speed", str(text)]) == 2
+
+
+def test_every_fmu_ships_a_readme_listing_its_variables(shipped):
+    for identifier, fmu in shipped.items():
+        description = fmpy.read_model_description(str(fmu))
+        with zipfile.ZipFile(fmu) as archive:
+            readme = archive.read("documentation/readme.md").decode()
+            assert "documentation/index.html" in archive.namelist()
+        for variable in description.modelVariables:
+            row = next(
+                (line for line in readme.splitlines() if line.startswith(f"| {variable.name} |")),
+                None,
+            )
+            assert row is not None, f"{identifier}: {variable.name} missing from the readme"
+            if variable.unit:
+                assert f"| {variable.unit} |" in row
+            if variable.causality == "parameter" and variable.type == "Real":
+                listed = row.split("|")[5].strip()
+                assert float(listed) == pytest.approx(float(variable.start)), variable.name
