@@ -308,3 +308,57 @@ def _smoke_main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.exit(_smoke_main(sys.argv[1:]))
+
+
+# -- reference results (docs/fmus/<model identifier>/) ------------------------------------------
+def reference_files(model_identifier: str) -> tuple[Path, Path]:
+    """``(<id>_ref.json, <id>_ref.csv)`` of an FMU: the setup and the result it gives."""
+    from cosim.build import DOCS_ROOT
+
+    folder = DOCS_ROOT / model_identifier
+    return folder / f"{model_identifier}_ref.json", folder / f"{model_identifier}_ref.csv"
+
+
+def simulate_reference(fmu: Path, setup: dict):
+    """Simulate an FMU as its reference setup says, with fmpy.
+
+    Parameters
+    ----------
+    fmu : Path
+    setup : dict
+        ``start_values`` (name -> value), ``inputs`` (name -> constant value), ``stop_time``,
+        ``step_size`` and ``output_interval`` [s].
+
+    Returns
+    -------
+    numpy structured array
+        ``time`` and every output, one row per output interval.
+    """
+    import fmpy
+    import numpy as np
+
+    signals = None
+    if setup["inputs"]:
+        names = list(setup["inputs"])
+        signals = np.array(
+            [(t, *(setup["inputs"][n] for n in names)) for t in (0.0, setup["stop_time"])],
+            dtype=[("time", np.float64)] + [(n, np.float64) for n in names],
+        )
+    return fmpy.simulate_fmu(
+        str(fmu),
+        stop_time=setup["stop_time"],
+        step_size=setup["step_size"],
+        output_interval=setup["output_interval"],
+        start_values=setup["start_values"],
+        input=signals,
+    )
+
+
+def write_reference_result(model_identifier: str, fmu: Path) -> Path:
+    """(Re)write ``<id>_ref.csv`` from ``<id>_ref.json`` by simulating ``fmu``."""
+    import fmpy.util
+
+    setup_file, result_file = reference_files(model_identifier)
+    result = simulate_reference(fmu, json.loads(setup_file.read_text()))
+    fmpy.util.write_csv(str(result_file), result)
+    return result_file

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import csv
+import json
 import re
 import zipfile
 from pathlib import Path
 
 import fmpy
+import numpy as np
 import pytest
 
 from cosim.build import LINUX_BINARY, build_all, fmu_specs
-from cosim.check import CHECKS, check_fmu
+from cosim.check import CHECKS, check_fmu, reference_files, simulate_reference
 from cosim.cli import main
 
 pytest.importorskip("libcosimpy")
@@ -112,3 +115,20 @@ def test_every_fmu_ships_a_readme_listing_its_variables(shipped):
             if variable.causality == "parameter" and variable.type == "Real":
                 listed = row.split("|")[5].strip()
                 assert float(listed) == pytest.approx(float(variable.start)), variable.name
+
+
+def test_every_fmu_reproduces_its_shipped_reference_result(shipped):
+    """docs/fmus/<id>/<id>_ref.csv: what a user's import of the FMU must reproduce."""
+    for identifier, fmu in shipped.items():
+        setup_file, result_file = reference_files(identifier)
+        with open(result_file, newline="") as file:
+            rows = list(csv.reader(file))
+        expected = dict(zip(rows[0], np.array(rows[1:], dtype=float).T, strict=True))
+        result = simulate_reference(fmu, json.loads(setup_file.read_text()))
+        assert len(result) == len(expected["time"]) > 5, identifier
+        with zipfile.ZipFile(fmu) as archive:
+            assert result_file.name in {Path(n).name for n in archive.namelist()}
+        for name in expected:
+            np.testing.assert_allclose(
+                result[name], expected[name], rtol=1e-7, atol=1e-10, err_msg=f"{identifier}.{name}"
+            )
