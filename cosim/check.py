@@ -292,11 +292,27 @@ def format_table(results: list[FmuCheck], checks: tuple[str, ...] = CHECKS) -> s
     return "\n".join(lines)
 
 
-def _smoke_main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.check")
-    parser.add_argument("--smoke", choices=sorted(SMOKE_RUNS), required=True)
-    parser.add_argument("fmu", type=Path)
+def _main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.check",
+        description="One smoke run (used by cosim check), or rewrite the reference results.",
+    )
+    parser.add_argument("--smoke", choices=sorted(SMOKE_RUNS))
+    parser.add_argument("fmu", type=Path, nargs="?")
+    parser.add_argument(
+        "--write-references",
+        action="store_true",
+        help="rebuild what is stale and rewrite docs/fmus/<id>/<id>_ref.csv of every FMU",
+    )
     args = parser.parse_args(argv)
+    if args.write_references:
+        from cosim.build import build_all
+
+        for identifier, path in build_all().items():
+            print(write_reference_result(identifier, path))
+        return 0
+    if args.smoke is None or args.fmu is None:
+        parser.error("--smoke KIND FMU or --write-references")
     try:
         answer = {"ok": True, "text": SMOKE_RUNS[args.smoke](args.fmu)}
     except Exception as error:  # noqa: BLE001 - reported to the parent as a failed check
@@ -304,10 +320,6 @@ def _smoke_main(argv: list[str]) -> int:
     sys.stdout.write("\n" + json.dumps(answer) + "\n")
     sys.stdout.flush()
     return 0 if answer["ok"] else 1
-
-
-if __name__ == "__main__":
-    sys.exit(_smoke_main(sys.argv[1:]))
 
 
 # -- reference results (docs/fmus/<model identifier>/) ------------------------------------------
@@ -362,3 +374,7 @@ def write_reference_result(model_identifier: str, fmu: Path) -> Path:
     result = simulate_reference(fmu, json.loads(setup_file.read_text()))
     fmpy.util.write_csv(str(result_file), result)
     return result_file
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))
