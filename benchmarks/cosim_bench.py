@@ -307,6 +307,10 @@ def run_benchmark(
         "master": measure_master(scenario, repeat),
         "direct": measure_direct(scenario, repeat),
     }
+    report["coupling_us_per_step"] = {
+        name: report["master"]["profile_us_per_step"][name] - value
+        for name, value in report["direct"]["profile_us_per_step"].items()
+    }
     report["same_trajectory"] = (
         report["master"]["max_abs_psi_deg"] == report["direct"]["max_abs_psi_deg"]
     )
@@ -410,6 +414,10 @@ def format_report(report: dict) -> str:
             + "".join(f"{split.get(name, 0.0):>11.2f}" for name in names)
             + f"{row['outside_over_inside']:>12.3f}"
         )
+    coupling = report["coupling_us_per_step"]
+    lines.append(
+        f"{'FMI coupling (a) - (c)':<28}" + "".join(f"{coupling[name]:>11.2f}" for name in names)
+    )
     calls = report["fmi_calls_us"]
     lines += [
         "",
@@ -473,6 +481,18 @@ def run_from_arguments(args: argparse.Namespace) -> int:
     args.json.write_text(json.dumps(report, indent=2) + "\n")
     print(f"\nJSON in {args.json}")
     return 0
+
+
+def exit_now(code: int) -> None:
+    """End the process with ``code`` once the output is flushed, skipping interpreter teardown.
+
+    A process that instantiated pythonfmu FMUs several times (as the benchmark does) aborts
+    in about one exit in four with "corrupted double-linked list" during the binaries'
+    exit-time teardown, after all work is done; the exit code must not depend on that.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def main(argv: list[str] | None = None) -> int:
