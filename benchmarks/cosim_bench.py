@@ -3,7 +3,9 @@
 One run on one machine measures circle_ramp (120 s at 1 ms, image camera, robust tracker):
 
 (a) ``master``: the four FMUs under our master (:func:`cosim.run.run_scenario`);
-(b) ``libcosim``: the same FMUs and connections in OSP libcosim through the SSP export;
+(b) ``libcosim``: the same FMUs and connections in OSP libcosim through the SSP export
+    (``cosim.ssp``), with a last-value observer read every output interval, and (b')
+    without any observer;
 (c) ``direct``: the same model and control code in one Python loop (:mod:`cosim.direct`);
 
 plus the whole ``cosim run --no-plot`` process, the cost of single FMI calls into a
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import shutil
@@ -88,69 +91,38 @@ def _summary(metrics: dict, split_us: dict[str, float]) -> dict:
 
 
 # -- (b) OSP libcosim through the SSP export --------------------------------------------------
-def measure_libcosim(
-    scenario_path: Path, controller: str, stop_time: float, observer: bool = True
-) -> dict:
-    """Run :func:`libcosim_run` in a fresh process (libcosim loads its own FMU copies)."""
-    code = (
-        "import json, sys; from benchmarks.cosim_bench import libcosim_run; print(json.dumps("
-        "libcosim_run(sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4] == 'yes')))"
-    )
-    command = [sys.executable, "-c", code, str(scenario_path), controller, repr(stop_time)]
-    command.append("yes" if observer else "no")
-    completed = subprocess.run(command, capture_output=True, text=True, check=False)
-    lines = [line for line in completed.stdout.splitlines() if line.startswith("{")]
-    if completed.returncode != 0 or not lines:
-        return {
-            "status": f"failed (exit {completed.returncode}): {completed.stderr.strip()[-300:]}"
-        }
-    return json.loads(lines[-1])
+def measure_libcosim(scenario, stop_time: float, observer: bool = True) -> dict:
+    """Time OSP libcosim on the SSP export of the scenario, in a fresh process.
 
-
-def libcosim_run(scenario_path: str, controller: str, stop_time: float, observer: bool) -> dict:
-    """Time libcosim's fixed-step master on the same FMUs, start values and connections.
-
-    The system comes from ``cosim export SCENARIO --ssp FILE`` (libcosim's SSP loader);
-    while that command is missing, from the same instances and connections added one by
-    one through libcosim's API (``"source"`` says which).  With ``observer``, a last-value
-    observer keeps the outputs (results can only be read back through an observer; it
-    reads every variable of every FMU at every step); without, libcosim only steps and
-    passes the connected values.  ``status`` says why if it cannot run.
+    With ``observer`` this is :func:`cosim.ssp.run_ssp_in_subprocess`: libcosim's master
+    with a last-value observer, the plant read back at every output interval as our master
+    records (its wall time excludes the reading).  Without, :func:`libcosim_run` only steps
+    the system to the stop time (no result can be read back).  The libcosim time includes
+    what the pythonfmu FMUs cost inside it, as (a) does.
     """
-    from cosim.scenario import load_scenario
-
-    scenario = load_scenario(scenario_path, controller=controller)
     try:
-        from libcosimpy.CosimExecution import CosimExecution
-        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-        from libcosimpy.CosimObserver import CosimObserver
+        from cosim.ssp import export_ssp, run_ssp_in_subprocess
     except ImportError as error:
-        return {"status": f"not run: libcosimpy missing ({error})"}
-    log_output_level(CosimLogLevel.WARNING)  # its debug log would dominate the time
-    step_ns = round(scenario.step * 1e9)  # libcosim counts time in integer nanoseconds
-    with tempfile.TemporaryDirectory(prefix="bench-ssp-") as folder:
-        ssp = Path(folder) / f"{scenario.name}.ssp"
-        command = [*_cosim_command(), "export", str(scenario_path), "--ssp", str(ssp)]
-        exported = subprocess.run(command, capture_output=True, text=True, check=False)
-        if exported.returncode == 0 and ssp.is_file():
-            source = "SSP export (cosim export --ssp)"
-            execution = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
-        else:
-            source = "libcosim API, same instances and connections (SSP export not available)"
-            execution = _libcosim_execution(scenario, step_ns)
-        if observer:
-            last_values = CosimObserver.create_last_value()
-            execution.add_observer(last_values)
-        started = time.perf_counter()
-        completed = execution.simulate_until(round(stop_time * 1e9))
-        wall = time.perf_counter() - started
-    if not completed:
-        return {"status": "failed: libcosim simulate_until returned an error", "source": source}
+        return {"status": f"pending: no SSP export ({error})"}
     steps = round(stop_time / scenario.step)
+    with tempfile.TemporaryDirectory(prefix="bench-ssp-") as folder:
+        ssp = export_ssp(scenario, Path(folder) / f"{scenario.name}.ssp")
+        try:
+            if observer:
+                columns, wall = run_ssp_in_subprocess(ssp, stop_time, scenario.output_interval)
+                result = {"max_abs_psi_deg": math.degrees(max(map(abs, columns["plant.psi"])))}
+            else:
+                result = _in_subprocess("libcosim_run", str(ssp), repr(stop_time))
+                if result.get("status", "ok") != "ok":
+                    return result
+                wall = result["wall_time_s"]
+        except RuntimeError as error:
+            return {"status": f"failed: {error}"}
     return {
+        **result,
         "status": "ok",
-        "source": source,
-        "observer": "last value" if observer else "none",
+        "source": "SSP export (cosim.ssp.export_ssp)",
+        "observer": "last value, read every output interval" if observer else "none",
         "simulated_time_s": stop_time,
         "wall_time_s": wall,
         "realtime_factor": stop_time / wall,
@@ -158,34 +130,38 @@ def libcosim_run(scenario_path: str, controller: str, stop_time: float, observer
     }
 
 
-def _libcosim_execution(scenario, step_ns: int):
-    """The scenario's four FMUs, start values and CONNECTIONS in a libcosim execution."""
+def _in_subprocess(function: str, *arguments: str) -> dict:
+    """``function(*arguments)`` of this module in a fresh process; its dict result."""
+    code = (
+        f"import json, sys; from benchmarks.cosim_bench import {function}; "
+        f"print(json.dumps({function}(*sys.argv[1:])))"
+    )
+    command = [sys.executable, "-c", code, *arguments]
+    completed = subprocess.run(command, capture_output=True, text=True, check=False)
+    lines = [line for line in completed.stdout.splitlines() if line.startswith("{")]
+    if not lines:
+        tail = (completed.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"status": f"failed (exit {completed.returncode}): {tail}"}
+    return json.loads(lines[-1])
+
+
+def libcosim_run(ssp_path: str, stop_time: str) -> dict:
+    """Step an SSP archive in libcosim to ``stop_time`` [s], no observer; its wall time.
+
+    The archive's OSP annotation gives the master step and the camera's step size hint,
+    as for :func:`cosim.ssp.run_ssp_in_libcosim`.
+    """
     from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimSlave import CosimLocalSlave
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-    from cosim.build import build_all, default_fmu_dir
-    from cosim.run import CONNECTIONS, system_instances
-
-    execution = CosimExecution.from_step_size(step_ns)
-    slaves = {}
-    for instance in system_instances(scenario, build_all(default_fmu_dir())):
-        index = execution.add_local_slave(CosimLocalSlave(str(instance.path), instance.name))
-        references = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
-        for name, value in instance.start_values.items():
-            if isinstance(value, str):
-                execution.string_initial_value(index, references[name], value)
-            else:
-                execution.real_initial_value(index, references[name], float(value))
-        slaves[instance.name] = (index, references)
-    for connection in CONNECTIONS:
-        source, output, target, input_ = connection.split()
-        execution.connect_real_variables(
-            slaves[source][0],
-            slaves[source][1][output],
-            slaves[target][0],
-            slaves[target][1][input_],
-        )
-    return execution
+    log_output_level(CosimLogLevel.WARNING)  # its debug log would dominate the time
+    execution = CosimExecution.from_ssp_file(str(Path(ssp_path).resolve()))
+    started = time.perf_counter()
+    completed = execution.simulate_until(round(float(stop_time) * 1e9))  # integer ns
+    wall = time.perf_counter() - started
+    if not completed:
+        return {"status": "failed: libcosim simulate_until returned an error"}
+    return {"wall_time_s": wall}
 
 
 # -- the whole process and cosim compare -------------------------------------------------------
@@ -316,10 +292,8 @@ def run_benchmark(
     )
     if libcosim:
         stop = scenario.stop_time if libcosim_stop_time is None else libcosim_stop_time
-        report["libcosim"] = measure_libcosim(SCENARIO, scenario.controller_id, stop)
-        report["libcosim_no_observer"] = measure_libcosim(
-            SCENARIO, scenario.controller_id, stop, observer=False
-        )
+        report["libcosim"] = measure_libcosim(scenario, stop)
+        report["libcosim_no_observer"] = measure_libcosim(scenario, stop, observer=False)
     if process:
         report["process"] = measure_process(SCENARIO, repeat)
     if compare:
@@ -388,7 +362,8 @@ def format_report(report: dict) -> str:
         if libcosim.get("status") == "ok":
             lines.append(
                 f"(b) {libcosim['simulated_time_s']:g} s simulated, system from "
-                f"{libcosim['source']}"
+                f"{libcosim['source']}; max |psi| {libcosim['max_abs_psi_deg']:.3f} deg, "
+                f"(a) {report['master']['max_abs_psi_deg']:.3f} deg"
             )
         else:
             lines.append(f"(b) libcosim: {libcosim['status']}")
