@@ -130,7 +130,7 @@ def source_digest(spec: FmuSpec) -> str:
     """
     digest = hashlib.sha256()
     digest.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
-    digest.update(f"libpython {libpython()}\n".encode())
+    digest.update(f"libpython {libpython()} compiler {c_compiler() is not None}\n".encode())
     files = [spec.script_path, *(SOURCE_ROOT / "cosim" / name for name in GLUE_FILES)]
     files += _package_files(spec.package, spec.script_path)
     files += _documentation_sources(spec.model_identifier)
@@ -246,11 +246,38 @@ def patchelf_executable() -> str:
     return found
 
 
-def link_libpython(binary: Path) -> None:
-    """Record libpython as NEEDED and its folder as RUNPATH of the Linux FMU binary.
+#: Companion library of every Linux FMU binary, beside it in ``binaries/linux64/``.
+PYGLOBAL_LIBRARY = "libpendulum3d_pyglobal.so"
+#: Its source: at load, re-open the (already loaded) libpython with RTLD_GLOBAL.  Python's
+#: extension modules (math, NumPy, ...) do not link libpython; they find its symbols only
+#: in the global scope, where a host that dlopen()s the FMU with RTLD_LOCAL (FMI Library,
+#: fmi4c) does not put the FMU's dependencies.
+PYGLOBAL_SOURCE = r"""
+#include <dlfcn.h>
+__attribute__((constructor)) static void pendulum3d_libpython_global(void)
+{
+    dlopen(LIBPYTHON, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD);
+}
+"""
 
-    RUNPATH (not RPATH) so that ``LD_LIBRARY_PATH`` still overrides it on another machine.
-    Without a shared libpython the binary is left as it is, with a warning.
+
+def c_compiler() -> str | None:
+    """The system C compiler (``$CC``, else ``cc``), or None."""
+    return shutil.which(os.environ.get("CC", "cc"))
+
+
+def link_libpython(binary: Path) -> dict[str, bytes]:
+    """Make the Linux FMU binary load in hosts that are not Python processes.
+
+    Records libpython as NEEDED and, as RUNPATH, the binary's own folder and libpython's
+    folder (RUNPATH, not RPATH, so ``LD_LIBRARY_PATH`` still overrides it on another
+    machine); with a C compiler also :data:`PYGLOBAL_LIBRARY` as NEEDED. Without a shared
+    libpython the binary is left as it is, with a warning.
+
+    Returns
+    -------
+    dict
+        Extra files for ``binaries/linux64/`` (name -> content).
     """
     linked = libpython()
     if linked is None:
@@ -259,13 +286,35 @@ def link_libpython(binary: Path) -> None:
             "only in Python hosts",
             file=sys.stderr,
         )
-        return
+        return {}
     soname, folder = linked
+    needed = ["--add-needed", soname]
+    extra = {}
+    compiler = c_compiler()
+    if compiler is None:
+        print(
+            "warning: no C compiler: hosts that load FMUs with RTLD_LOCAL will need "
+            f"LD_PRELOAD={folder}/{soname}",
+            file=sys.stderr,
+        )
+    else:
+        source = binary.parent / "pyglobal.c"
+        library = binary.parent / PYGLOBAL_LIBRARY
+        source.write_text(PYGLOBAL_SOURCE)
+        subprocess.run(
+            [compiler, "-shared", "-fPIC", "-O2", f'-DLIBPYTHON="{soname}"', "-o", str(library)]
+            + [str(source), "-ldl"],
+            check=True,
+            capture_output=True,
+        )
+        needed += ["--add-needed", PYGLOBAL_LIBRARY]
+        extra[PYGLOBAL_LIBRARY] = library.read_bytes()
     subprocess.run(
-        [patchelf_executable(), "--add-needed", soname, "--set-rpath", folder, str(binary)],
+        [patchelf_executable(), *needed, "--set-rpath", f"$ORIGIN:{folder}", str(binary)],
         check=True,
         capture_output=True,
     )
+    return extra
 
 
 def _documentation_sources(model_identifier: str) -> list[Path]:
@@ -279,9 +328,9 @@ def _post_process(model_identifier: str, built: Path, target: Path, temp: Path) 
     """Copy ``built`` to ``target`` with the patched binary and the documentation added."""
     binary_name = LINUX_BINARY.format(model_identifier=model_identifier)
     with zipfile.ZipFile(built) as source:
-        binary = temp / "binary.so"
+        binary = temp / Path(binary_name).name
         binary.write_bytes(source.read(binary_name))
-        link_libpython(binary)
+        companions = link_libpython(binary)
         description = source.read("modelDescription.xml")
         with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as archive:
             for entry in source.infolist():
@@ -289,6 +338,8 @@ def _post_process(model_identifier: str, built: Path, target: Path, temp: Path) 
                     continue
                 data = binary.read_bytes() if entry.filename == binary_name else source.read(entry)
                 archive.writestr(entry, data, zipfile.ZIP_DEFLATED)
+            for name, data in companions.items():
+                archive.writestr(str(Path(binary_name).parent / name), data)
             for name, data in fmu_documentation(model_identifier, description).items():
                 archive.writestr(f"documentation/{name}", data)
 

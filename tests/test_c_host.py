@@ -19,7 +19,7 @@ import fmpy
 import pytest
 import pythonfmu
 
-from cosim.build import LINUX_BINARY, build_fmu
+from cosim.build import LINUX_BINARY, PYGLOBAL_LIBRARY, build_fmu, patchelf_executable
 
 HOST_SOURCE = Path(__file__).resolve().parent / "c_host" / "fmu_host.c"
 STEP = 0.001
@@ -104,6 +104,7 @@ def _fmpy_values(fmu: Path, start: dict, read: list[str]) -> dict[str, float]:
     return {name: float(result[name][-1]) for name in read}
 
 
+@pytest.mark.parametrize("mode", ["local", "global"])  # RTLD_LOCAL as FMI Library and fmi4c
 @pytest.mark.parametrize(
     "model, start, read",
     [
@@ -113,11 +114,12 @@ def _fmpy_values(fmu: Path, start: dict, read: list[str]) -> dict[str, float]:
     ],
 )
 def test_c_host_steps_the_fmu_and_reads_what_fmpy_reads(
-    host, tmp_path, fmu_dir, model, start, read
+    host, tmp_path, fmu_dir, model, start, read, mode
 ):
     fmu = build_fmu(model, fmu_dir)
     description = _extract(fmu, tmp_path)
-    theirs = _values(_run_host(host, tmp_path, description, start, read), description, read)
+    done = _run_host(host, tmp_path, description, start, read, mode)
+    theirs = _values(done, description, read)
     ours = _fmpy_values(fmu, start, read)
     assert set(theirs) == set(read)
     for name in read:
@@ -139,3 +141,17 @@ def test_the_unpatched_pythonfmu_binary_does_not_load(host, tmp_path, fmu_dir):
     done = _run_host(host, tmp_path, description, {}, ["r_x"])
     assert done.returncode == 1
     assert "undefined symbol" in done.stderr
+
+
+def test_without_the_pyglobal_companion_only_rtld_global_hosts_load_it(host, tmp_path, fmu_dir):
+    """What binaries/linux64/libpendulum3d_pyglobal.so adds: RTLD_LOCAL hosts."""
+    fmu = build_fmu("Reference", fmu_dir)
+    description = _extract(fmu, tmp_path)
+    binary = tmp_path / LINUX_BINARY.format(model_identifier="Reference")
+    subprocess.run(
+        [patchelf_executable(), "--remove-needed", PYGLOBAL_LIBRARY, str(binary)], check=True
+    )
+    local = _run_host(host, tmp_path, description, {}, ["r_x"], mode="local")
+    assert local.returncode == 1
+    assert "undefined symbol" in local.stderr  # an extension module of the standard library
+    assert _run_host(host, tmp_path, description, {}, ["r_x"], mode="global").returncode == 0

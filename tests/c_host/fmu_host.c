@@ -9,12 +9,18 @@
  *   fmu_host MODE BINARY GUID RESOURCE_URI STEP N [set VR VALUE]... [get VR]...
  * Prints one line "VR VALUE" per `get` after the last step (%.17g), and "ok" at the end.
  * Exit code 0 on success, 1 on any failed call (with a message on stderr), 2 on bad use.
+ *
+ * It ends with _exit(), skipping the exit handlers: pythonfmu 0.7's binary reads freed
+ * memory at process exit (its finalizePythonInterpreter destructor uses the PyState that
+ * a static destructor has already deleted; valgrind shows it), which can abort the process
+ * after everything above has been done (docs/interop.md).
  */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 typedef void *fmi2Component;
 typedef void *fmi2ComponentEnvironment;
@@ -138,5 +144,7 @@ int main(int argc, char **argv)
     check(terminate(c), "fmi2Terminate");
     free_instance(c);
     printf("ok\n");
-    return 0;
+    fflush(stdout);
+    fflush(stderr);
+    _exit(0);
 }
