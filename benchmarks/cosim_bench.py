@@ -11,7 +11,7 @@ One run on one machine measures circle_ramp (120 s at 1 ms, image camera, robust
 plus the whole ``cosim run --no-plot`` process, the cost of single FMI calls into a
 pythonfmu FMU, and (``--compare``) ``cosim compare`` of all eight controllers on both
 circle scenarios.  Wall times are the best of ``--repeat`` runs; the split per FMU comes
-from one extra run with ``profile=True`` (the timers add about 0.5 us per call).  Prints a
+from one extra run with ``profile=True`` (the timers add about 1 us per step).  Prints a
 table and writes everything as JSON.  The package imports are deferred to the functions
 that use them, so that ``cosim --help`` stays fast.
 """
