@@ -49,13 +49,10 @@ class FmuCheck:
     path : Path
     failures : dict
         Check name (one of :data:`CHECKS`) -> list of problems; empty list = passed.
-    notes : dict
-        Check name -> short text shown for a passed check (e.g. the outputs read).
     """
 
     path: Path
     failures: dict[str, list[str]] = field(default_factory=dict)
-    notes: dict[str, str] = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -259,8 +256,6 @@ def check_fmu(path: Path, checks: tuple[str, ...] = CHECKS) -> FmuCheck:
         if kind in checks:
             ok, text = smoke_in_subprocess(kind, path)
             result.failures[kind] = [] if ok else [text]
-            if ok:
-                result.notes[kind] = text
     return result
 
 
