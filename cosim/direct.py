@@ -6,8 +6,8 @@ process, receives the same start values as under the master (the build's baked g
 then the scenario's values, :func:`cosim.run.system_instances`) and initialises itself
 with its own ``exit_initialization_mode``.  The loop then calls the pure models directly:
 ``PendulumModel.step``, ``CameraModel.step``, the control law's ``step`` and
-:func:`controllers.reference.reference`, wired as :data:`cosim.run.CONNECTIONS` in the
-Gauss-Seidel order :data:`cosim.run.ORDER` with the master's multi-rate semantics
+:func:`controllers.reference.reference`, wired as :data:`cosim.system.CONNECTIONS` in the
+Gauss-Seidel order :data:`cosim.system.ORDER` with the master's multi-rate semantics
 (``cosim/master.py``): the camera steps every ``period`` with ``step(t, period, ...)`` and
 its outputs become visible to the controller at ``t + period``; the controller sees the
 measurements, cart position and reference at ``t``; the plant integrates ``[t, t + h]``
@@ -30,8 +30,9 @@ import numpy as np
 
 from cosim.build import baked_parameters, default_fmu_dir, fmu_specs
 from cosim.metrics import compute_metrics, default_window_start
-from cosim.run import ORDER, system_instances
+from cosim.run import system_instances
 from cosim.scenario import Scenario, load_scenario
+from cosim.system import ORDER
 
 #: Recorded columns, a subset of the FMU run's with the same names.
 COLUMNS = (
