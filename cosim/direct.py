@@ -195,6 +195,7 @@ def _timed(function, timers: dict[str, float], name: str):
 def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
     """The Gauss-Seidel multi-rate loop of cosim/master.py on the pure models."""
     from controllers.reference import reference
+    from cosim.slave import on_nanosecond_grid
 
     plant_model, camera_model = shells["plant"].model, shells["camera"].model
     reference_parameters = shells["reference"].parameters
@@ -227,8 +228,10 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
     fall_time = None
     steps = 0
     started = wall_clock.perf_counter()
+    h = on_nanosecond_grid(h)  # the times every FMU sees (cosim.slave)
+    camera_period = on_nanosecond_grid(camera_period)
     for k in range(n_steps + 1):
-        t = k * h
+        t = on_nanosecond_grid(k * h)
         camera_due = k % camera_every == 0
         if camera_due:  # the camera's previous doStep(t - H, H) becomes visible at t
             m_psi, m_vartheta = camera_model.psi, camera_model.vartheta

@@ -90,11 +90,9 @@ def test_designed_gains_of_the_scenario_are_bound(tmp_path, fmu_dir):
 
 
 def test_libcosim_runs_the_ssp_and_agrees_with_the_jacobi_master(tmp_path, fmu_dir):
-    # geometric camera: libcosim hands the FMUs communication points and step sizes that
-    # are off by up to ~2e-15 s (its integer-nanosecond clock converted to seconds), and the
-    # image pipeline's grey-level quantisation amplifies such differences more (docs/interop.md)
+    # the shipped scenario as it is (image camera): libcosim's integer-nanosecond clock
+    # passes times off by ~1e-15 s, which the glue puts back on the nanosecond grid
     scenario = read_document(SCENARIOS / "regulation.yaml")
-    scenario["camera"] = {**scenario["camera"], "mode": "geometric"}
     ssp = export_ssp(scenario, tmp_path / "regulation.ssp", fmu_dir=fmu_dir)
     ours = run_scenario(scenario, stop_time=STOP_TIME, algorithm="jacobi", write=False)
     assert ours.stop is None
@@ -109,8 +107,9 @@ def test_libcosim_runs_the_ssp_and_agrees_with_the_jacobi_master(tmp_path, fmu_d
     for column in ("plant.x", "plant.y"):
         difference = np.max(np.abs(np.asarray(theirs[column]) - ours[column]))
         assert difference < 1e-4, f"{column}: libcosim and our master differ by {difference} m"
-    # the first second agrees to rounding: the same algorithm, not merely a similar one
-    np.testing.assert_allclose(theirs["plant.x"][:100], ours["plant.x"][:100], atol=1e-12)
+    # the same algorithm on the same doubles: the trajectories are identical, not just close
+    np.testing.assert_allclose(theirs["plant.x"], ours["plant.x"], atol=1e-12)
+    np.testing.assert_allclose(theirs["plant.y"], ours["plant.y"], atol=1e-12)
 
 
 def test_export_cli_writes_the_archive_and_rejects_bad_input(tmp_path, capsys):
