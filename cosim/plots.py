@@ -39,6 +39,43 @@ def _finish(plt, figure, axes, path: Path, title: str, legend: bool) -> None:
     plt.close(figure)
 
 
+def _time_series(
+    runs: Sequence[Run],
+    path: Path,
+    title: str,
+    signals: tuple[str, str],
+    labels: tuple[str, str],
+    scale: float = 1.0,
+    measured: tuple[str, str] | None = None,
+    reference: tuple[str, str] | None = None,
+) -> Path:
+    """Two stacked time plots (x and y axis of the thesis's figure pairs), one line a run.
+
+    ``measured`` overlays a second column of a single run (the camera's angles);
+    ``reference`` draws the reference path of the first run in black.
+    """
+    plt, figure, axes = _figure(2)
+    for (label, c), style in zip(runs, STYLES * 4, strict=False):
+        for axis, signal in zip(axes, signals, strict=True):
+            axis.plot(c["time"], c[signal] * scale, linestyle=style, label=label)
+    if measured is not None and len(runs) == 1:
+        c = runs[0][1]
+        for axis, signal in zip(axes, measured, strict=True):
+            if signal in c:
+                axis.plot(c["time"], c[signal] * scale, linestyle=":", linewidth=0.8,
+                          label="measured (camera)")  # fmt: skip
+    if reference is not None:
+        c = runs[0][1]
+        for axis, signal in zip(axes, reference, strict=True):
+            axis.plot(c["time"], c[signal] * scale, color="k", linewidth=0.8,
+                      label="reference path")  # fmt: skip
+    for axis, label in zip(axes, labels, strict=True):
+        axis.set_ylabel(label)
+    axes[-1].set_xlabel("time [s]")
+    _finish(plt, figure, axes, path, title, True)
+    return path
+
+
 def plot_runs(runs: Sequence[Run], folder: Path | str, title: str = "") -> list[Path]:
     """Draw the four views of one or more runs into ``folder``.
 
@@ -56,52 +93,21 @@ def plot_runs(runs: Sequence[Run], folder: Path | str, title: str = "") -> list[
         The PNG files written.
     """
     folder = Path(folder)
-    single = len(runs) == 1
-    written = []
-
-    plt, figure, axes = _figure(2)
-    for (label, c), style in zip(runs, STYLES * 4, strict=False):
-        for axis, angle, symbol in zip(axes, ("psi", "vartheta"), ("ψ", "ϑ"), strict=True):
-            axis.plot(c["time"], c[f"plant.{angle}"] * DEG, linestyle=style, label=label)
-            if single and f"camera.{angle}" in c:
-                axis.plot(
-                    c["time"],
-                    c[f"camera.{angle}"] * DEG,
-                    linestyle=":",
-                    linewidth=0.8,
-                    label="measured (camera)",
-                )
-            axis.set_ylabel(f"{symbol} [deg]")
-    axes[-1].set_xlabel("time [s]")
-    _finish(plt, figure, axes, folder / "angles.png", f"{title}: inclination angles", True)
-    written.append(folder / "angles.png")
-
-    plt, figure, axes = _figure(2)
-    for (label, c), style in zip(runs, STYLES * 4, strict=False):
-        for axis, axis_name in zip(axes, ("x", "y"), strict=True):
-            axis.plot(c["time"], c[f"plant.{axis_name}"], linestyle=style, label=label)
-    for axis, axis_name in zip(axes, ("x", "y"), strict=True):
-        c = runs[0][1]
-        axis.plot(
-            c["time"],
-            c[f"reference.r_{axis_name}"],
-            color="k",
-            linewidth=0.8,
-            label="reference path",
-        )
-        axis.set_ylabel(f"{axis_name} [m]")
-    axes[-1].set_xlabel("time [s]")
-    _finish(plt, figure, axes, folder / "cart.png", f"{title}: cart position", True)
-    written.append(folder / "cart.png")
-
-    plt, figure, axes = _figure(2)
-    for (label, c), style in zip(runs, STYLES * 4, strict=False):
-        for axis, axis_name in zip(axes, ("x", "y"), strict=True):
-            axis.plot(c["time"], c[f"controller.V_{axis_name}"], linestyle=style, label=label)
-            axis.set_ylabel(f"V_{axis_name} [V]")
-    axes[-1].set_xlabel("time [s]")
-    _finish(plt, figure, axes, folder / "voltages.png", f"{title}: control signals", True)
-    written.append(folder / "voltages.png")
+    written = [
+        _time_series(
+            runs, folder / "angles.png", f"{title}: inclination angles",
+            ("plant.psi", "plant.vartheta"), ("ψ [deg]", "ϑ [deg]"), DEG,
+            measured=("camera.psi", "camera.vartheta"),
+        ),
+        _time_series(
+            runs, folder / "cart.png", f"{title}: cart position", ("plant.x", "plant.y"),
+            ("x [m]", "y [m]"), reference=("reference.r_x", "reference.r_y"),
+        ),
+        _time_series(
+            runs, folder / "voltages.png", f"{title}: control signals",
+            ("controller.V_x", "controller.V_y"), ("V_x [V]", "V_y [V]"),
+        ),
+    ]  # fmt: skip
 
     import matplotlib.pyplot as plt
 
@@ -109,12 +115,12 @@ def plot_runs(runs: Sequence[Run], folder: Path | str, title: str = "") -> list[
     for (label, c), style in zip(runs, STYLES * 4, strict=False):
         axis.plot(c["plant.x"], c["plant.y"], linestyle=style, linewidth=0.9, label=label)
     c = runs[0][1]
-    axis.plot(
-        c["reference.r_x"], c["reference.r_y"], color="k", linewidth=0.8, label="reference path"
-    )
+    axis.plot(c["reference.r_x"], c["reference.r_y"], color="k", linewidth=0.8,
+              label="reference path")  # fmt: skip
     axis.set_xlabel("x [m]")
     axis.set_ylabel("y [m]")
     axis.set_aspect("equal", adjustable="datalim")
-    _finish(plt, figure, [axis], folder / "xy.png", f"{title}: cart position on the xy-plane", True)
+    _finish(plt, figure, [axis], folder / "xy.png", f"{title}: cart position on the xy-plane",
+            True)  # fmt: skip
     written.append(folder / "xy.png")
     return written

@@ -467,11 +467,9 @@ def load_scenario(
             if plant_value is not None and parameter not in camera.start_values:
                 camera.start_values[parameter] = plant_value
 
-    for instance, parameter in (("camera", "period"),):
-        given = components[instance].start_values.get(parameter)
-        default = _default(components[instance], parameter)
-        if given is not None or default is not None:
-            _multiple_of_step(source, f"{instance}.{parameter}", given or default, step)
+    period = camera.start_values.get("period", _default(camera, "period"))
+    if period is not None:
+        _multiple_of_step(source, "camera.period", period, step)
 
     resolved = dict(document)
     resolved.update(
