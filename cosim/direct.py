@@ -210,7 +210,8 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
         plant_step = _timed(plant_step, timers, "plant")
         ball_position = _timed(ball_position, timers, "plant")
         reference = _timed(reference, timers, "reference")
-    camera_period = camera_every * h
+    camera_period = on_nanosecond_grid(camera_every * h)  # the times every FMU sees
+    h = on_nanosecond_grid(h)
 
     records = np.full(((n_steps // record_every) + 1, len(COLUMNS)), np.nan)
     row = 0
@@ -228,8 +229,6 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
     fall_time = None
     steps = 0
     started = wall_clock.perf_counter()
-    h = on_nanosecond_grid(h)  # the times every FMU sees (cosim.slave)
-    camera_period = on_nanosecond_grid(camera_period)
     for k in range(n_steps + 1):
         t = on_nanosecond_grid(k * h)
         camera_due = k % camera_every == 0
