@@ -130,6 +130,17 @@ def measure_libcosim(scenario, stop_time: float, observer: bool = True) -> dict:
     }
 
 
+def _best(measure, repeat: int, *arguments, **options) -> dict:
+    """The fastest of ``repeat`` calls of ``measure`` (the first failure is returned)."""
+    results = []
+    for _ in range(repeat):
+        result = measure(*arguments, **options)
+        if result.get("status") != "ok":
+            return result
+        results.append(result)
+    return min(results, key=lambda result: result["wall_time_s"])
+
+
 def _in_subprocess(function: str, *arguments: str) -> dict:
     """``function(*arguments)`` of this module in a fresh process; its dict result."""
     code = (
@@ -292,8 +303,10 @@ def run_benchmark(
     )
     if libcosim:
         stop = scenario.stop_time if libcosim_stop_time is None else libcosim_stop_time
-        report["libcosim"] = measure_libcosim(scenario, stop)
-        report["libcosim_no_observer"] = measure_libcosim(scenario, stop, observer=False)
+        report["libcosim"] = _best(measure_libcosim, repeat, scenario, stop)
+        report["libcosim_no_observer"] = _best(
+            measure_libcosim, repeat, scenario, stop, observer=False
+        )
     if process:
         report["process"] = measure_process(SCENARIO, repeat)
     if compare:
