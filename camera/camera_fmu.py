@@ -15,27 +15,13 @@ from pythonfmu.enums import Fmi2Status
 from camera.config import CameraParameters, build_camera
 from camera.geometry import InverseMapping
 from camera.model import MODES
-from cosim.slave import ModelSlave, Variable
+from cosim.slave import ModelSlave, ParametersFrom, Variable
 
 _DEFAULT = CameraParameters()
-_MAX_INCLINATION = 0.2  # rad, as the plant's inclinations
 
 
-def _parameter(name, unit, description, minimum=None, maximum=None, choices=()):
-    return Variable(
-        name,
-        "parameter",
-        getattr(_DEFAULT, name),
-        unit,
-        description,
-        minimum=minimum,
-        maximum=maximum,
-        choices=choices,
-    )
-
-
-def _inclination(name, description):
-    return _parameter(name, "rad", description, -_MAX_INCLINATION, _MAX_INCLINATION)
+_parameter = ParametersFrom(_DEFAULT)
+_inclination = _parameter.inclination
 
 
 class Camera(ModelSlave):

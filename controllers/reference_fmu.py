@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from controllers.reference import KINDS, ReferenceParameters, reference
-from cosim.slave import ModelSlave, Variable
+from cosim.slave import ModelSlave, ParametersFrom, Variable
 
-_DEFAULT = ReferenceParameters()
+_parameter = ParametersFrom(ReferenceParameters())
 
 
 class Reference(ModelSlave):
@@ -18,60 +18,17 @@ class Reference(ModelSlave):
     variables = (
         Variable("r_x", "output", 0.0, "m", "reference cart position x"),
         Variable("r_y", "output", 0.0, "m", "reference cart position y"),
-        Variable("kind", "parameter", _DEFAULT.kind, "", "reference kind", choices=KINDS),
-        Variable(
-            "radius",
-            "parameter",
-            _DEFAULT.radius,
-            "m",
-            "circle radius R (4.2.2.5)",
-            minimum=0.0,
-            maximum=0.2,
-        ),
-        Variable(
-            "omega",
-            "parameter",
-            _DEFAULT.omega,
-            "rad/s",
-            "angular velocity at circle start (4.94)",
-            minimum=-20.0,
-            maximum=20.0,
-        ),
-        Variable(
-            "omega_rate",
-            "parameter",
-            _DEFAULT.omega_rate,
-            "rad/s2",
-            "d omega / dt (0.01 in 4.2.2.5's varying case)",
-            minimum=-1.0,
-            maximum=1.0,
-        ),
-        Variable(
-            "ramp_start",
-            "parameter",
-            _DEFAULT.ramp_start,
-            "s",
-            "start of the ramp (Table 4.1)",
-            minimum=0.0,
-        ),
-        Variable(
-            "ramp_rate",
-            "parameter",
-            _DEFAULT.ramp_rate,
-            "m/s",
-            "ramp slope along x (Table 4.1)",
-            minimum=0.0,
-            maximum=1.0,
-        ),
-        Variable(
-            "circle_start",
-            "parameter",
-            _DEFAULT.circle_start,
-            "s",
-            "start of the circle (Table 4.1)",
-            minimum=0.0,
-        ),
-    )
+        _parameter("kind", "", "reference kind", choices=KINDS),
+        _parameter("radius", "m", "circle radius R (4.2.2.5)", minimum=0.0, maximum=0.2),
+        _parameter("omega", "rad/s", "angular velocity at circle start (4.94)",
+                   minimum=-20.0, maximum=20.0),
+        _parameter("omega_rate", "rad/s2", "d omega / dt (0.01 in 4.2.2.5's varying case)",
+                   minimum=-1.0, maximum=1.0),
+        _parameter("ramp_start", "s", "start of the ramp (Table 4.1)", minimum=0.0),
+        _parameter("ramp_rate", "m/s", "ramp slope along x (Table 4.1)", minimum=0.0,
+                   maximum=1.0),
+        _parameter("circle_start", "s", "start of the circle (Table 4.1)", minimum=0.0),
+    )  # fmt: skip
 
     def exit_initialization_mode(self):
         self.parameters = ReferenceParameters(

@@ -120,6 +120,47 @@ def matrix_parameter(
     )
 
 
+#: Largest table or camera inclination alpha, beta, theta, gamma accepted [rad] (about
+#: 11.5 deg): the small-inclination regime the thesis considers (3.2.2).
+MAX_INCLINATION = 0.2
+
+
+class ParametersFrom:
+    """Declares FMU parameters whose start values are the fields of a model's parameters.
+
+    Parameters
+    ----------
+    defaults : object
+        The pure model's parameter dataclass with its defaults (``PendulumParameters()``).
+
+    Examples
+    --------
+    >>> parameter = ParametersFrom(PendulumParameters())   # doctest: +SKIP
+    >>> parameter("l", "m", "pendulum length (4.2.1.5)", minimum=1e-3)   # doctest: +SKIP
+    """
+
+    def __init__(self, defaults):
+        self.defaults = defaults
+
+    def __call__(
+        self,
+        name: str,
+        unit: str,
+        description: str,
+        minimum: float | None = None,
+        maximum: float | None = None,
+        choices: tuple[str, ...] = (),
+    ) -> Variable:
+        return Variable(
+            name, "parameter", getattr(self.defaults, name), unit, description,
+            minimum=minimum, maximum=maximum, choices=choices,
+        )  # fmt: skip
+
+    def inclination(self, name: str, description: str) -> Variable:
+        """An inclination angle [rad] within +-:data:`MAX_INCLINATION`."""
+        return self(name, "rad", description, -MAX_INCLINATION, MAX_INCLINATION)
+
+
 def _matrix_index(name: str) -> tuple[int, int]:
     i, j = name[name.index("[") + 1 : -1].split(",")
     return int(i) - 1, int(j) - 1

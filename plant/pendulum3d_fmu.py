@@ -5,11 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
-from cosim.slave import ModelSlave, Variable
+from cosim.slave import ModelSlave, ParametersFrom, Variable
 from plant.model import STATE_NAMES, PendulumModel, PendulumParameters
 
 _DEFAULT = PendulumParameters()
-_MAX_INCLINATION = 0.2  # rad, about 11.5 degrees: the model's small-inclination regime
 
 #: (unit, description, initial minimum, initial maximum) of each state, STATE_NAMES order.
 _STATES = (
@@ -26,20 +25,8 @@ _STATES = (
 )
 
 
-def _parameter(name, unit, description, minimum=None, maximum=None):
-    return Variable(
-        name,
-        "parameter",
-        getattr(_DEFAULT, name),
-        unit,
-        description,
-        minimum=minimum,
-        maximum=maximum,
-    )
-
-
-def _inclination(name, description):
-    return _parameter(name, "rad", description, -_MAX_INCLINATION, _MAX_INCLINATION)
+_parameter = ParametersFrom(_DEFAULT)
+_inclination = _parameter.inclination
 
 
 class Pendulum3D(ModelSlave):
