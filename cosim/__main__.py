@@ -1,7 +1,5 @@
 """``python -m cosim`` is the ``cosim`` command."""
 
-import sys
+from cosim.cli import console_main
 
-from cosim.cli import main
-
-sys.exit(main())
+console_main()

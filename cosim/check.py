@@ -371,5 +371,7 @@ def write_reference_result(model_identifier: str, fmu: Path) -> Path:
     return result_file
 
 
-if __name__ == "__main__":
-    sys.exit(_main(sys.argv[1:]))
+if __name__ == "__main__":  # the subprocess of a check or an SSP run
+    from cosim.fmi import exit_skipping_teardown
+
+    exit_skipping_teardown(_main(sys.argv[1:]))

@@ -60,5 +60,17 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def console_main() -> None:
+    """The ``cosim`` console script and ``python -m cosim``: :func:`main`, then exit.
+
+    The process ends through :func:`cosim.fmi.exit_skipping_teardown` (pythonfmu's
+    exit-time use-after-free would otherwise make the exit code random).
+    """
+    code = main()
+    from cosim.fmi import exit_skipping_teardown
+
+    exit_skipping_teardown(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -9,11 +9,14 @@ returned status itself.  fmpy's convenience wrappers build new ctypes arrays on 
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NoReturn
 
 import fmpy
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
@@ -21,6 +24,11 @@ from fmpy.model_description import ModelDescription
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 FMI2_WARNING = 1
+
+#: fmi2DoStep(component, communication point, step size, noSetFMUStatePriorToCurrentPoint)
+_DO_STEP = ctypes.PYFUNCTYPE(
+    ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int
+)
 
 RealArray = ctypes.c_double
 ReferenceArray = ctypes.c_uint
@@ -93,11 +101,18 @@ class FmuInstance:
         )
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self.component = self.fmu.component
-        dll = self.fmu.dll
-        # raw binary functions; fmpy has already set their argtypes and restype (int)
-        self.do_step_function = dll.fmi2DoStep
-        self.get_real_function = dll.fmi2GetReal
-        self.set_real_function = dll.fmi2SetReal
+        # The hot-path functions, through a PyDLL handle of the same library: the GIL stays
+        # held, so a pythonfmu binary's PyGILState_Ensure costs nothing instead of handing
+        # the GIL over and back (2.4 us less per macro step, docs/performance.md).  The
+        # caller passes ready ctypes arguments (component_pointer, a c_size_t count, the
+        # arrays) to get/set, which therefore need no argtypes; doStep converts its doubles.
+        library = ctypes.PyDLL(self.fmu.dll._name)
+        self.component_pointer = ctypes.c_void_p(self.component)
+        self.get_real_function = library.fmi2GetReal
+        self.set_real_function = library.fmi2SetReal
+        for function in (self.get_real_function, self.set_real_function):
+            function.argtypes, function.restype = None, ctypes.c_int
+        self.do_step_function = _DO_STEP(("fmi2DoStep", library))
 
     def _on_log(self, environment, instance_name, status, category, message):
         if self._log is not None:
@@ -171,6 +186,21 @@ class FmuInstance:
         except Exception:  # noqa: BLE001
             pass
         shutil.rmtree(self._unzip_dir, ignore_errors=True)
+
+
+def exit_skipping_teardown(code: int) -> NoReturn:
+    """End the process with ``code`` once its output is flushed, without the exit teardown.
+
+    pythonfmu's binary (0.7) has an exit-time use-after-free: its destructor
+    ``finalizePythonInterpreter``, run by ``_dl_fini``, reads a ``PyState`` that a static
+    destructor has already deleted (valgrind, docs/interop.md).  A process that loaded
+    FMUs then aborts in about one exit in four ("corrupted double-linked list", exit code
+    134) after all its work is done.  Every process of this package that may have loaded
+    an FMU ends through here, so its exit code says what it did, not how the heap fared.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def reference_array(references: list[int]) -> ctypes.Array:

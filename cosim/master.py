@@ -22,6 +22,7 @@ beyond Python floats.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import signal
 import time as wall_clock
@@ -31,7 +32,16 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.fmi import FMI2_WARNING, FmuError, FmuInstance, LogMessage, real_array, reference_array
+from cosim.fmi import (
+    FMI2_WARNING,
+    FmuError,
+    FmuInstance,
+    LogMessage,
+    RealArray,
+    ReferenceArray,
+    real_array,
+    reference_array,
+)
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
@@ -291,23 +301,40 @@ class Master:
         limit_columns = [(names.index(lim.column), lim.bound, lim) for lim in self.limits]
         timers: dict[str, float] = {instance.spec.name: 0.0 for instance in instances}
 
-        def read_all(instance: _Instance):
-            get_real, component = instance.fmu.get_real_function, instance.fmu.component
-            references, values, size = (
-                instance.out_references,
-                instance.out_values,
-                len(instance.output_order),
+        def reader(instance: _Instance, first: int = 0, last: int | None = None):
+            """Read outputs ``first:last`` of ``output_order`` into ``out_values``."""
+            last = len(instance.output_order) if last is None else last
+            get_real, component = instance.fmu.get_real_function, instance.fmu.component_pointer
+            references = (ReferenceArray * (last - first)).from_buffer(
+                instance.out_references, first * ctypes.sizeof(ReferenceArray)
             )
+            values = (RealArray * (last - first)).from_buffer(
+                instance.out_values, first * ctypes.sizeof(RealArray)
+            )
+            size = ctypes.c_size_t(last - first)
             name = instance.spec.name
 
-            def read_all_outputs(t):
+            def read_outputs(t):
                 status = get_real(component, references, size, values)
                 if status > FMI2_WARNING:
                     raise FmuError(name, "fmi2GetReal", status, t)
 
-            return read_all_outputs
+            return read_outputs
+
+        def read_all(instance: _Instance):
+            return reader(instance)
+
+        # a fast instance reads its connected outputs after every step and the others only
+        # before a recording instant (the plant: 5 values instead of 11 at every step)
+        record_only_reads = [
+            reader(i, len(i.hot))
+            for i in instances
+            if i.n == 1 and len(i.hot) < len(i.output_order)
+        ]
 
         def record(t):
+            for read in record_only_reads:
+                read(t)
             row = row_counter[0]
             values = records[row]
             values[0] = t
@@ -333,7 +360,13 @@ class Master:
         for instance in instances:
             read_all(instance)(start_time)
         schedule, publish_slow = self._schedule(
-            instances, read_all, record, timers if profile else None
+            instances,
+            {
+                i.spec.name: (read_all(i) if i.n > 1 else reader(i, 0, len(i.hot)))
+                for i in instances
+            },
+            record,
+            timers if profile else None,
         )
         cycle = len(schedule)
         chunk = max(1, round(1.0 / h))  # report progress about once per simulated second
@@ -395,7 +428,7 @@ class Master:
                 return message.text.strip().splitlines()[-1] if message.text.strip() else ""
         return ""
 
-    def _schedule(self, instances, read_all, record, timers):
+    def _schedule(self, instances, publishers, record, timers):
         """Actions for each phase of the cycle lcm(periods, recording interval).
 
         Returns
@@ -407,7 +440,7 @@ class Master:
         """
         cycle = math.lcm(self.record_every, *(instance.n for instance in instances))
         steps = {instance.spec.name: self._step_actions(instance, timers) for instance in instances}
-        publish = {instance.spec.name: read_all(instance) for instance in instances}
+        publish = dict(publishers)
         if timers is not None:
             publish = {name: _timed(action, timers, name) for name, action in publish.items()}
         schedule, publish_slow = [], []
@@ -431,11 +464,12 @@ class Master:
 
     def _step_actions(self, instance: _Instance, timers):
         """Closures that copy the instance's inputs, set them and step it."""
-        component = instance.fmu.component
+        component = instance.fmu.component_pointer
         set_real = instance.fmu.set_real_function
         do_step = instance.fmu.do_step_function
         in_references, in_values = instance.in_references, instance.in_values
         n_inputs = len(instance.inputs)
+        size = ctypes.c_size_t(n_inputs)
         plan = tuple(instance.copy_plan)
         period = instance.n * self.step
         name = instance.spec.name
@@ -446,7 +480,7 @@ class Master:
 
         def set_and_step(t):
             if n_inputs:
-                status = set_real(component, in_references, n_inputs, in_values)
+                status = set_real(component, in_references, size, in_values)
                 if status > FMI2_WARNING:
                     raise FmuError(name, "fmi2SetReal", status, t)
             status = do_step(component, t, period, 1)

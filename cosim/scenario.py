@@ -44,7 +44,10 @@ class ScenarioError(ValueError):
         self.source, self.key, self.value, self.allowed = source, key, value, allowed
         shown = repr(value) if not isinstance(value, dict | list) else _short(value)
         key_shown = key if key.isprintable() else repr(key)  # one line, whatever the key
-        super().__init__(f"{source}: {key_shown}: {shown} is not allowed: {allowed}")
+        if key == "file":  # the file itself, not one of its keys
+            super().__init__(f"{source}: {allowed}")
+        else:
+            super().__init__(f"{source}: {key_shown}: {shown} is not allowed: {allowed}")
 
 
 def _short(value: Any) -> str:
@@ -322,11 +325,14 @@ def read_document(path: Path | str) -> dict:
         document = yaml.safe_load(text)
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else "file"
-        problem = getattr(error, "problem", None) or "invalid YAML"
-        raise ScenarioError(source, where, "YAML", f"valid YAML ({problem})") from None
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(error, "problem", None) or "unreadable"
+        raise ScenarioError(source, "file", text, f"not valid YAML{where}: {problem}") from None
     if not isinstance(document, dict):
-        raise ScenarioError(source, "file", type(document).__name__, "one YAML mapping")
+        kind = "an empty file" if document is None else f"a {type(document).__name__}"
+        raise ScenarioError(
+            source, "file", document, f"a scenario is one YAML mapping of keys, not {kind}"
+        )
     return document
 
 

@@ -344,5 +344,7 @@ def _main(argv: list[str]) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(_main(sys.argv[1:]))
+if __name__ == "__main__":  # the subprocess of a check or an SSP run
+    from cosim.fmi import exit_skipping_teardown
+
+    exit_skipping_teardown(_main(sys.argv[1:]))

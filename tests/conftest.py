@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from cosim.build import FmuSpec, build_spec, default_fmu_dir
+from cosim.fmi import exit_skipping_teardown
 
 TESTS = Path(__file__).resolve().parent
 SCENARIOS = TESTS.parent / "scenarios"
@@ -27,3 +28,17 @@ def test_fmus(tmp_path_factory) -> dict[str, Path]:
         FmuSpec("SampleHold", str(TESTS / "fmus" / "sample_hold_fmu.py"), None),
     ]
     return {spec.model_identifier: build_spec(spec, out, force=True)[0] for spec in specs}
+
+
+_EXIT_STATUS = [0]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS[0] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """End the test process without pythonfmu's exit-time teardown (cosim.fmi), after
+    every report is written, so that pytest's exit code is the tests' verdict."""
+    exit_skipping_teardown(_EXIT_STATUS[0])

@@ -140,7 +140,11 @@ def test_foreign_fmu_path_errors(tmp_path):
 
 @pytest.mark.parametrize(
     "content, allowed",
-    [("stop_time: [1, 2\n", "valid YAML"), ("- 1\n- 2\n", "one YAML mapping"), ("", "mapping")],
+    [
+        ("stop_time: [1, 2\n", "not valid YAML at line 2"),
+        ("- 1\n- 2\n", "one YAML mapping of keys, not a list"),
+        ("", "not an empty file"),
+    ],
 )
 def test_cli_bad_file_exits_2_with_one_line(tmp_path, capsys, content, allowed):
     path = tmp_path / "bad.yaml"
