@@ -471,18 +471,6 @@ def run_from_arguments(args: argparse.Namespace) -> int:
     return 0
 
 
-def exit_now(code: int) -> None:
-    """End the process with ``code`` once the output is flushed, skipping interpreter teardown.
-
-    A process that instantiated pythonfmu FMUs several times (as the benchmark does) aborts
-    in about one exit in four with "corrupted double-linked list" during the binaries'
-    exit-time teardown, after all work is done; the exit code must not depend on that.
-    """
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m benchmarks``."""
     parser = argparse.ArgumentParser(

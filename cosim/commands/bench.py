@@ -21,6 +21,6 @@ def add_parser(subparsers) -> None:
 
 
 def main(args) -> int:
-    from benchmarks.cosim_bench import exit_now, run_from_arguments
+    from benchmarks.cosim_bench import run_from_arguments
 
-    exit_now(run_from_arguments(args))  # see exit_now: the FMUs' teardown may abort
+    return run_from_arguments(args)
