@@ -19,6 +19,7 @@ that use them, so that ``cosim --help`` stays fast.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import math
 import os
@@ -232,7 +233,7 @@ def measure_fmi_calls(fmu_dir: Path, calls: int = 20000) -> dict:
     try:
         fmu.initialize(0.0, 1e9)
         outputs = [v.name for v in fmu.model_description.modelVariables if v.causality == "output"]
-        component = fmu.component
+        component = fmu.component_pointer  # the hot-path calls take ready ctypes arguments
         for label, names, function in (
             ("getReal_2", outputs[:2], fmu.get_real_function),
             ("getReal_11", outputs, fmu.get_real_function),
@@ -242,7 +243,7 @@ def measure_fmi_calls(fmu_dir: Path, calls: int = 20000) -> dict:
                 function,
                 component,
                 reference_array([fmu.value_reference(n) for n in names]),
-                len(names),
+                ctypes.c_size_t(len(names)),
                 real_array(len(names)),
             )
             result[label] = _per_call(call, calls)
