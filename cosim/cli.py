@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 #: Subcommand modules in cosim/commands/, in the order ``--help`` lists them.
 COMMANDS = ("run", "build", "list", "design", "compare", "calibrate", "check", "export")
 
 EXIT_BAD_INPUT = 2
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a writer whose reader left
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -66,9 +68,14 @@ def console_main() -> None:
     The process ends through :func:`cosim.fmi.exit_skipping_teardown` (pythonfmu's
     exit-time use-after-free would otherwise make the exit code random).
     """
-    code = main()
     from cosim.fmi import exit_skipping_teardown
 
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader went away (`cosim ... | head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        code = EXIT_BROKEN_PIPE
     exit_skipping_teardown(code)
 
 
