@@ -11,7 +11,7 @@ One run on one machine measures circle_ramp (120 s at 1 ms, image camera, robust
 plus the whole ``cosim run --no-plot`` process, the cost of single FMI calls into a
 pythonfmu FMU, and (``--compare``) ``cosim compare`` of all eight controllers on both
 circle scenarios.  Wall times are the best of ``--repeat`` runs; the split per FMU comes
-from one extra run with ``profile=True`` (the timers add about 1 us per step).  Prints a
+from the best of as many runs with ``profile=True`` (the timers add about 1 us per step).  Prints a
 table and writes everything as JSON.  The package imports are deferred to the functions
 that use them, so that ``cosim --help`` stays fast.
 """
@@ -53,23 +53,27 @@ TARGETS = (
 
 # -- (a) our master ------------------------------------------------------------------------
 def measure_master(scenario, repeat: int) -> dict:
-    """Best wall time of the master loop, and the per-FMU split of one profiled run."""
+    """Best wall time of the master loop, and the per-FMU split of the best profiled run."""
     from cosim.run import run_scenario
 
-    runs = [run_scenario(scenario, write=False) for _ in range(repeat)]
-    best = min(runs, key=lambda run: run.metrics["wall_time_s"])
-    profiled = run_scenario(scenario, write=False, profile=True)
+    def fastest(profile: bool):
+        runs = [run_scenario(scenario, write=False, profile=profile) for _ in range(repeat)]
+        return min(runs, key=lambda run: run.metrics["wall_time_s"])
+
+    best, profiled = fastest(False), fastest(True)
     return _summary(best.metrics, profiled.metrics["profile_us_per_step"])
 
 
 # -- (c) direct-call baseline ----------------------------------------------------------------
 def measure_direct(scenario, repeat: int) -> dict:
-    """Best wall time of the direct loop, and its split of one profiled run."""
+    """Best wall time of the direct loop, and its split of the best profiled run."""
     from cosim.direct import run_direct
 
-    runs = [run_direct(scenario) for _ in range(repeat)]
-    best = min(runs, key=lambda run: run.metrics["wall_time_s"])
-    profiled = run_direct(scenario, profile=True)
+    def fastest(profile: bool):
+        runs = [run_direct(scenario, profile=profile) for _ in range(repeat)]
+        return min(runs, key=lambda run: run.metrics["wall_time_s"])
+
+    best, profiled = fastest(False), fastest(True)
     steps = profiled.metrics["steps"]
     split = {name: 1e6 * seconds / steps for name, seconds in profiled.profile.items()}
     return _summary(best.metrics, split)
