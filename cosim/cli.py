@@ -12,7 +12,17 @@ import os
 import sys
 
 #: Subcommand modules in cosim/commands/, in the order ``--help`` lists them.
-COMMANDS = ("run", "build", "list", "design", "compare", "calibrate", "check", "export")
+COMMANDS = (
+    "run",
+    "build",
+    "list",
+    "design",
+    "compare",
+    "calibrate",
+    "check",
+    "export",
+    "bench",
+)
 
 EXIT_BAD_INPUT = 2
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a writer whose reader left
