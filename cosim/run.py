@@ -54,8 +54,6 @@ def system_instances(scenario: Scenario, fmu_paths: dict[str, Path]) -> list[Ins
         component = scenario.components[name]
         path = component.fmu or fmu_paths[component.model_identifier]
         values = dict(component.start_values)
-        if name == "controller" and scenario.controller_design:
-            values = {**_designed_gains(scenario), **values}
         period = camera_period(component) if name == "camera" else None
         instances.append(InstanceSpec(name, Path(path), values, period))
     return instances
@@ -78,17 +76,6 @@ def camera_period(component) -> float | None:
     latency = values.get("delay", 0.0) + values.get("transfer_delay", 0.0)
     frames = latency / period
     return period if abs(frames - round(frames)) < 1e-9 else None
-
-
-def _designed_gains(scenario: Scenario) -> dict[str, float]:
-    """Gains from ``controller.design`` (the FMU's baked gains are the thesis design)."""
-    import importlib
-
-    from controllers.common import flatten_parameters
-
-    info = CONTROLLERS[scenario.controller_id]
-    module = importlib.import_module(f"controllers.{info.module}")
-    return flatten_parameters(getattr(module, f"design_{info.id}")(**scenario.controller_design))
 
 
 def run_scenario(

@@ -430,7 +430,7 @@ def load_scenario(
     if not isinstance(controller_id, str) or controller_id not in CONTROLLERS:
         raise ScenarioError(*where, controller_id, f"one of {', '.join(CONTROLLERS)}")
     design = _mapping(source, "controller.design", controller_section.pop("design", {}) or {})
-    controller_design = _design_options(source, controller_id, design)
+    controller_design, designed_gains = _designed_gains(source, controller_id, design)
 
     for instance in INSTANCES:
         section = sections[instance]
@@ -462,6 +462,14 @@ def load_scenario(
                     source, f"plant.{name}", values[name], "also set in plant.initial"
                 )
             values[name] = value
+        if instance == "controller" and designed_gains:
+            missing = sorted(set(designed_gains) - set(table))
+            if missing:
+                raise ScenarioError(
+                    source, "controller.design", design,
+                    f"an FMU with the designed parameters ({missing[0]} is missing)",
+                )  # fmt: skip
+            values = {**designed_gains, **values}  # parameters given explicitly win
         if "seed" in table and "seed" not in values:
             values["seed"] = float(seed) if table["seed"].kind == "Real" else seed
         components[instance] = Component(model, fmu, values)
@@ -527,11 +535,35 @@ def _plant_initial(source: str, initial: dict, table: dict[str, Parameter]) -> d
     return values
 
 
-def _design_options(source: str, controller_id: str, design: dict) -> dict:
-    """Check ``controller.design`` against the keyword options of ``design_<id>``."""
+def _is_numeric_default(value: Any) -> bool:
+    if _is_number(value):
+        return True
+    try:
+        return len(value) > 0 and all(_is_number(v) for v in value)
+    except TypeError:
+        return False
+
+
+def _designed_gains(source: str, controller_id: str, design: dict) -> tuple[dict, dict]:
+    """Check ``controller.design`` and run the design with it.
+
+    The options are the numeric keyword arguments of ``design_<id>`` (weights, rates,
+    omega); the design itself runs here, so that options it rejects (a weight vector of the
+    wrong length, weights without a stabilising solution) are bad input, not a failure in
+    the middle of a run.
+
+    Returns
+    -------
+    options : dict
+        The checked options.
+    gains : dict
+        FMU parameter name -> designed value (``K[1,1]`` ...), to set on the controller.
+    """
     if not design:
-        return {}
+        return {}, {}
     import inspect
+
+    from controllers.common import flatten_parameters
 
     info = CONTROLLERS[controller_id]
     module = importlib.import_module(f"controllers.{info.module}")
@@ -539,7 +571,7 @@ def _design_options(source: str, controller_id: str, design: dict) -> dict:
     options = [
         p.name
         for p in inspect.signature(function).parameters.values()
-        if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+        if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and _is_numeric_default(p.default)
     ]
     checked = {}
     for name, value in design.items():
@@ -552,4 +584,16 @@ def _design_options(source: str, controller_id: str, design: dict) -> dict:
             checked[name] = [_number(source, f"{key}[{i}]", v) for i, v in enumerate(value)]
         else:
             raise ScenarioError(source, key, value, "a number or a list of numbers")
-    return checked
+    try:
+        gains = flatten_parameters(function(**checked))
+    except Exception as error:  # noqa: BLE001 - any rejection by the design is bad input
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error)
+        raise ScenarioError(
+            source, "controller.design", design, f"options the {info.id} design accepts ({reason})"
+        ) from None
+    bad = sorted(name for name, value in gains.items() if not math.isfinite(value))
+    if bad:
+        raise ScenarioError(
+            source, "controller.design", design, f"a design with finite gains ({bad[0]} is not)"
+        )
+    return checked, gains

@@ -168,3 +168,28 @@ def test_cli_bad_argument_exits_2(capsys):
         main(["run", str(SCENARIOS / "regulation.yaml"), "--algorithm", "newton"])
     assert raised.value.code == 2
     assert "newton" in capsys.readouterr().err
+
+
+def test_design_options_are_designed_at_load_time():
+    document = _document()
+    document["controller"]["design"] = {"R_diag": [0.0038, 0.0038]}
+    gains = load_scenario(document).components["controller"].start_values
+    assert gains["K[1,3]"] == pytest.approx(-math.sqrt(1000 / 0.0038), rel=1e-9)  # (4.47)
+    document["controller"]["K[1,3]"] = -400.0  # an explicit parameter wins over the design
+    assert load_scenario(document).components["controller"].start_values["K[1,3]"] == -400.0
+
+
+@pytest.mark.parametrize(
+    "design, allowed",
+    [
+        ({"Q_diag": [1.0, 2.0]}, "options the state_feedback design accepts"),
+        ({"plant": 0.5}, "unknown key"),
+        ({"R_diag": [-1.0, 1.0]}, "options the state_feedback design accepts"),
+    ],
+)
+def test_design_options_the_design_rejects_are_bad_input(design, allowed):
+    document = _document()
+    document["controller"]["design"] = design
+    with pytest.raises(ScenarioError, match=allowed) as raised:
+        load_scenario(document)
+    assert "controller.design" in str(raised.value) and "\n" not in str(raised.value)
