@@ -11,9 +11,9 @@ One run on one machine measures circle_ramp (120 s at 1 ms, image camera, robust
 plus the whole ``cosim run --no-plot`` process, the cost of single FMI calls into a
 pythonfmu FMU, and (``--compare``) ``cosim compare`` of all eight controllers on both
 circle scenarios.  Wall times are the best of ``--repeat`` runs; the split per FMU comes
-from the best of as many runs with ``profile=True`` (the timers add about 1 us per step).  Prints a
-table and writes everything as JSON.  The package imports are deferred to the functions
-that use them, so that ``cosim --help`` stays fast.
+from the best of as many runs with ``profile=True`` (the timers add about 1 us per
+step).  Prints a table and writes everything as JSON.  The package imports are deferred
+to the functions that use them, so that ``cosim --help`` stays fast.
 """
 
 from __future__ import annotations
@@ -105,10 +105,8 @@ def measure_libcosim(scenario, stop_time: float, observer: bool = True) -> dict:
     the system to the stop time (no result can be read back).  The libcosim time includes
     what the pythonfmu FMUs cost inside it, as (a) does.
     """
-    try:
-        from cosim.ssp import export_ssp, run_ssp_in_subprocess
-    except ImportError as error:
-        return {"status": f"pending: no SSP export ({error})"}
+    from cosim.ssp import export_ssp, run_ssp_in_subprocess
+
     steps = round(stop_time / scenario.step)
     with tempfile.TemporaryDirectory(prefix="bench-ssp-") as folder:
         ssp = export_ssp(scenario, Path(folder) / f"{scenario.name}.ssp")
