@@ -257,3 +257,29 @@ class AxisEstimator:
             + r3[5] * angle
             + r3[6] * position
         )
+
+
+class EstimatedLaw:
+    """Base of the control laws fed by the two axis estimators of (4.48).
+
+    Subclasses add their own resettable parts (adaptive gains, reference models,
+    compensators) by extending :meth:`_parts`.
+
+    Parameters
+    ----------
+    L : array_like, shape (8, 4)
+        Estimator gain (4.48).
+    plant : NominalPlant
+        Model the estimators integrate.
+    """
+
+    def __init__(self, L, plant: NominalPlant = NOMINAL_PLANT):
+        self._x_axis, self._y_axis = axis_estimators(L, plant)
+
+    def _parts(self) -> tuple:
+        return (self._x_axis, self._y_axis)
+
+    def reset(self) -> None:
+        """Estimates (and the subclass's parts) back to their initial values."""
+        for part in self._parts():
+            part.reset()

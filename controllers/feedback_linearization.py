@@ -36,8 +36,8 @@ from numpy.typing import ArrayLike
 
 from controllers.estimator import (
     NOMINAL_PLANT,
+    EstimatedLaw,
     TransitionCache,
-    axis_estimators,
     design_estimator,
 )
 from controllers.linear_model import NominalPlant
@@ -291,7 +291,7 @@ class LinearizedAxis:
         )
 
 
-class FeedbackLinearizationLaw:
+class FeedbackLinearizationLaw(EstimatedLaw):
     """Regulator 4.2.1.3: ``V = -(F(X) + K_v) T(X)^-1 X`` per axis on the estimated state.
 
     Parameters
@@ -321,12 +321,7 @@ class FeedbackLinearizationLaw:
         self._y_law = LinearizedAxis(
             p.tau_y, p.K_y, p.l, p.g, omega_n, np.ravel(np.asarray(K_v_y, dtype=float))
         )
-        self._x_axis, self._y_axis = axis_estimators(L, plant)
-
-    def reset(self) -> None:
-        """Start the estimates from the upright equilibrium at the table centre."""
-        self._x_axis.reset()
-        self._y_axis.reset()
+        super().__init__(L, plant)
 
     def step(
         self, psi: float, vartheta: float, x: float, y: float, r_x: float, r_y: float, h: float
@@ -407,7 +402,7 @@ class OutputTrackingMrac:
         return v
 
 
-class FeedbackLinearizationMracLaw:
+class FeedbackLinearizationMracLaw(EstimatedLaw):
     """Tracker 4.2.2.4: linearizing law (4.60)/(4.63) with v from the MRAC (4.101)-(4.104).
 
     Parameters
@@ -438,12 +433,10 @@ class FeedbackLinearizationMracLaw:
         self._y_law = LinearizedAxis(p.tau_y, p.K_y, p.l, p.g, omega_n, no_feedback)
         self._x_mrac = OutputTrackingMrac(omega_m, T_bar, T)
         self._y_mrac = OutputTrackingMrac(omega_m, T_bar, T)
-        self._x_axis, self._y_axis = axis_estimators(L, plant)
+        super().__init__(L, plant)
 
-    def reset(self) -> None:
-        """Estimates, reference models and adaptive gains back to their initial values."""
-        for part in (self._x_axis, self._y_axis, self._x_mrac, self._y_mrac):
-            part.reset()
+    def _parts(self) -> tuple:
+        return (*super()._parts(), self._x_mrac, self._y_mrac)  # models and gains
 
     def step(
         self, psi: float, vartheta: float, x: float, y: float, r_x: float, r_y: float, h: float

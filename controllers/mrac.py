@@ -27,8 +27,8 @@ from numpy.typing import ArrayLike
 
 from controllers.estimator import (
     NOMINAL_PLANT,
+    EstimatedLaw,
     TransitionCache,
-    axis_estimators,
     design_estimator,
 )
 from controllers.feedback_linearization import (
@@ -226,22 +226,7 @@ class MracAxis:
         return u
 
 
-class _EstimatedLaw:
-    """Two axis laws fed by the two axis estimators of (4.48)."""
-
-    def __init__(self, L: ArrayLike, plant: NominalPlant):
-        self._x_axis, self._y_axis = axis_estimators(L, plant)
-
-    def _parts(self):
-        return (self._x_axis, self._y_axis)
-
-    def reset(self) -> None:
-        """Estimates and adaptive gains back to their initial values."""
-        for part in self._parts():
-            part.reset()
-
-
-class MracLaw(_EstimatedLaw):
+class MracLaw(EstimatedLaw):
     """Regulator 4.2.1.4 on both axes with the estimator (4.48).
 
     Parameters
@@ -355,7 +340,7 @@ class MracTrackingAxis:
         return u
 
 
-class MracTrackingLaw(_EstimatedLaw):
+class MracTrackingLaw(EstimatedLaw):
     """Tracker 4.2.2.2 on both axes with the estimator (4.48).
 
     Parameters

@@ -34,8 +34,8 @@ from numpy.typing import ArrayLike
 
 from controllers.estimator import (
     NOMINAL_PLANT,
+    EstimatedLaw,
     TransitionCache,
-    axis_estimators,
     design_estimator,
 )
 from controllers.linear_model import NominalPlant
@@ -145,7 +145,7 @@ class PidAxis:
         return V
 
 
-class PidLaw:
+class PidLaw(EstimatedLaw):
     """PID regulator 4.2.1.1 on both axes; rates from the estimator (4.48).
 
     Parameters
@@ -166,12 +166,10 @@ class PidLaw:
     ):
         self._x_law = PidAxis(compensator, angle_gains, position_gains)
         self._y_law = PidAxis(compensator, angle_gains, position_gains)
-        self._x_axis, self._y_axis = axis_estimators(L, plant)
+        super().__init__(L, plant)
 
-    def reset(self) -> None:
-        """Estimates, integrals and compensator states to zero."""
-        for part in (self._x_axis, self._y_axis, self._x_law, self._y_law):
-            part.reset()
+    def _parts(self) -> tuple:
+        return (*super()._parts(), self._x_law, self._y_law)  # integrals, compensators
 
     def step(
         self, psi: float, vartheta: float, x: float, y: float, r_x: float, r_y: float, h: float

@@ -13,7 +13,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controllers.estimator import NOMINAL_PLANT, TransitionCache, axis_estimators, design_estimator
+from controllers.estimator import (
+    NOMINAL_PLANT,
+    EstimatedLaw,
+    TransitionCache,
+    design_estimator,
+)
 from controllers.linear_model import NominalPlant, plant_matrices
 from controllers.state_feedback import ESTIMATOR_Q_DIAG, ESTIMATOR_R_DIAG, POSITION_C
 
@@ -103,7 +108,7 @@ def design_robust_tracking(
     }
 
 
-class RobustTrackingLaw:
+class RobustTrackingLaw(EstimatedLaw):
     """``u = -K_x xhat - K_eta eta`` (4.37) with servo-compensators and estimators.
 
     At every step the voltages come from the current estimate and servo states; then the
@@ -137,7 +142,7 @@ class RobustTrackingLaw:
         self._K_x = tuple(float(v) for v in K_x[0])
         self._K_y = tuple(float(v) for v in K_x[1])
         self._K_eta = tuple(float(v) for v in K_eta.ravel())
-        self._x_axis, self._y_axis = axis_estimators(L, plant)
+        super().__init__(L, plant)
         self._servo = TransitionCache(*servo_matrices(omega))
         self._h = 0.0
         self._servo_rows: tuple[tuple[float, ...], ...] = ()
@@ -145,8 +150,7 @@ class RobustTrackingLaw:
 
     def reset(self) -> None:
         """Zero the servo states and start the estimates at the upright equilibrium."""
-        self._x_axis.reset()
-        self._y_axis.reset()
+        super().reset()
         self.eta_x = self.eta_x_dot = self.eta_y = self.eta_y_dot = 0.0
 
     def step(

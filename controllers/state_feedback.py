@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controllers.estimator import NOMINAL_PLANT, axis_estimators, design_estimator
+from controllers.estimator import NOMINAL_PLANT, EstimatedLaw, design_estimator
 from controllers.linear_model import NominalPlant, plant_matrices
 
 #: State weights of (4.46), 4.2.1.2 [Bro06]; state order of (4.42).
@@ -107,7 +107,7 @@ def design_state_feedback_tracking(
     return gains
 
 
-class StateFeedbackLaw:
+class StateFeedbackLaw(EstimatedLaw):
     """``U = K_r R - K xhat`` (4.45)/(4.77) with the estimator (4.48) on each axis.
 
     At every step the voltage is computed from the current estimate, then both axis
@@ -134,12 +134,7 @@ class StateFeedbackLaw:
         self._K_x = tuple(float(v) for v in K[0])
         self._K_y = tuple(float(v) for v in K[1])
         self._K_r = tuple(float(v) for v in K_r.ravel())
-        self._x_axis, self._y_axis = axis_estimators(L, plant)
-
-    def reset(self) -> None:
-        """Start the estimates from the upright equilibrium at the table centre."""
-        self._x_axis.reset()
-        self._y_axis.reset()
+        super().__init__(L, plant)
 
     def step(
         self, psi: float, vartheta: float, x: float, y: float, r_x: float, r_y: float, h: float
