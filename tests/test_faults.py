@@ -100,7 +100,7 @@ def test_fallen_pendulum_exit_0_with_warning_and_results(tmp_path, capsys):
 
 # -- Ctrl-C ---------------------------------------------------------------------------------
 def test_ctrl_c_keeps_results_and_exits_130(tmp_path):
-    path = _write(tmp_path, _regulation(stop_time=600.0))  # ~15 s of wall time at least
+    path = _write(tmp_path, _regulation(stop_time=1200.0))  # about 25 s of wall time
     out = tmp_path / "out"
     process = subprocess.Popen(
         [sys.executable, "-m", "cosim", "run", str(path), "--out", str(out), "--no-plot"],
@@ -108,13 +108,13 @@ def test_ctrl_c_keeps_results_and_exits_130(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(5.0)  # imports, FMU check and instantiation take about 1.5 s
+    time.sleep(8.0)  # imports, FMU check and instantiation take about 1.5 s
     process.send_signal(signal.SIGINT)
     _, error = process.communicate(timeout=120)
     assert process.returncode == 130, error
     assert "interrupted (Ctrl-C) at t = " in error
     metrics = json.loads((out / "metrics.json").read_text())
-    assert not metrics["completed"] and 0.0 < metrics["simulated_time_s"] < 600.0
+    assert not metrics["completed"] and 0.0 < metrics["simulated_time_s"] < 1200.0
     with open(out / "results.csv", newline="") as file:
         rows = list(csv.reader(file))
     assert len(rows) > 2 and all(len(row) == len(rows[0]) for row in rows)  # none truncated
