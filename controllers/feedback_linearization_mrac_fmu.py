@@ -8,7 +8,7 @@ from controllers.feedback_linearization import (
     OMEGA_N_REFERENCE,
     FeedbackLinearizationMracLaw,
 )
-from controllers.fmu_base import ControllerSlave
+from controllers.fmu_base import ESTIMATOR_GAIN, ControllerSlave
 from cosim.slave import Variable, matrix_parameter
 
 
@@ -51,7 +51,7 @@ class FeedbackLinearizationMrac(ControllerSlave):
             minimum=0.0,
             maximum=10.0,
         ),
-        *matrix_parameter("L", (8, 4), "", "estimator gain (4.48), transposed as printed"),
+        *ESTIMATOR_GAIN,
     )
 
     def make_law(self):

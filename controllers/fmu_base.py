@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from cosim.slave import ModelSlave, Variable
+from cosim.slave import ModelSlave, Variable, matrix_parameter
 
 #: Inputs of every controller FMU, in this order.
 CONTROLLER_INPUTS: tuple[Variable, ...] = (
@@ -20,6 +20,12 @@ CONTROLLER_INPUTS: tuple[Variable, ...] = (
 CONTROLLER_OUTPUTS: tuple[Variable, ...] = (
     Variable("V_x", "output", 0.0, "V", "motor voltage x axis"),
     Variable("V_y", "output", 0.0, "V", "motor voltage y axis"),
+)
+
+#: The estimator gain (4.48) every controller's estimators use (the thesis prints it
+#: transposed); designed by ``controllers.estimator.design_estimator``.
+ESTIMATOR_GAIN: tuple[Variable, ...] = matrix_parameter(
+    "L", (8, 4), "", "estimator gain (4.48), printed transposed in the thesis"
 )
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from controllers.feedback_linearization import OMEGA_N_REFERENCE
-from controllers.fmu_base import ControllerSlave
+from controllers.fmu_base import ESTIMATOR_GAIN, ControllerSlave
 from controllers.mrac import MracLaw
 from cosim.slave import Variable, matrix_parameter
 
@@ -31,7 +31,7 @@ class Mrac(ControllerSlave):
             minimum=0.1,
             maximum=200.0,
         ),
-        *matrix_parameter("L", (8, 4), "", "estimator gain (4.48), transposed as printed"),
+        *ESTIMATOR_GAIN,
     )
 
     def make_law(self):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from controllers.feedback_linearization import OMEGA_N_REFERENCE
-from controllers.fmu_base import ControllerSlave
+from controllers.fmu_base import ESTIMATOR_GAIN, ControllerSlave
 from controllers.mrac import MracTrackingLaw
 from cosim.slave import Variable, matrix_parameter
 
@@ -43,7 +43,7 @@ class MracTracking(ControllerSlave):
             minimum=0.1,
             maximum=200.0,
         ),
-        *matrix_parameter("L", (8, 4), "", "estimator gain (4.48), transposed as printed"),
+        *ESTIMATOR_GAIN,
     )
 
     def make_law(self):

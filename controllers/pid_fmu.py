@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from controllers.fmu_base import ControllerSlave
+from controllers.fmu_base import ESTIMATOR_GAIN, ControllerSlave
 from controllers.pid import ANGLE_GAINS, COMPENSATOR, POSITION_GAINS, PidLaw
-from cosim.slave import Variable, matrix_parameter
+from cosim.slave import Variable
 
 
 def _gain(name: str, value: float, unit: str, text: str) -> Variable:
@@ -35,7 +35,7 @@ class Pid(ControllerSlave):
         _gain("K_P_position", POSITION_GAINS[0], "", "position loop K_P [V/m]"),
         _gain("K_D_position", POSITION_GAINS[1], "", "position loop K_D [V s/m]"),
         _gain("K_I_position", POSITION_GAINS[2], "", "position loop K_I [V/(m s)]"),
-        *matrix_parameter("L", (8, 4), "", "estimator gain (4.48), transposed as printed"),
+        *ESTIMATOR_GAIN,
     )
 
     def make_law(self):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from controllers.fmu_base import ControllerSlave
+from controllers.fmu_base import ESTIMATOR_GAIN, ControllerSlave
 from controllers.robust_tracking import OMEGA, RobustTrackingLaw
 from cosim.slave import Variable, matrix_parameter
 
@@ -18,7 +18,7 @@ class RobustTracking(ControllerSlave):
         matrix_parameter("K_x", (2, 8), "", "gain on the estimated state (4.99), order of (4.42)")
         + matrix_parameter("K_eta_x", (1, 2), "", "gain on the x servo states (4.99)")
         + matrix_parameter("K_eta_y", (1, 2), "", "gain on the y servo states (4.99)")
-        + matrix_parameter("L", (8, 4), "", "estimator gain (4.48) (printed transposed)")
+        + ESTIMATOR_GAIN
         + (
             Variable(
                 "omega",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from controllers.fmu_base import ControllerSlave
+from controllers.fmu_base import ESTIMATOR_GAIN, ControllerSlave
 from controllers.state_feedback import StateFeedbackLaw
 from cosim.slave import matrix_parameter
 
@@ -14,9 +14,10 @@ class StateFeedback(ControllerSlave):
         "State feedback and full-order estimator for the regulation problem, thesis 4.2.1.2: "
         "U = -K xhat (4.45), LQR gain K (4.47), estimator gain L (4.48)"
     )
-    parameters = matrix_parameter(
-        "K", (2, 8), "", "LQR gain (4.47), U = -K xhat, state order of (4.42)"
-    ) + matrix_parameter("L", (8, 4), "", "estimator gain (4.48) (printed transposed)")
+    parameters = (
+        matrix_parameter("K", (2, 8), "", "LQR gain (4.47), U = -K xhat, state order of (4.42)")
+        + ESTIMATOR_GAIN
+    )
 
     def make_law(self) -> StateFeedbackLaw:
         return StateFeedbackLaw(self.K, self.L)

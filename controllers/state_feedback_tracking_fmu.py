@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from controllers.fmu_base import ControllerSlave
+from controllers.fmu_base import ESTIMATOR_GAIN, ControllerSlave
 from controllers.state_feedback import StateFeedbackLaw
 from cosim.slave import matrix_parameter
 
@@ -16,7 +16,7 @@ class StateFeedbackTracking(ControllerSlave):
     )
     parameters = (
         matrix_parameter("K", (2, 8), "", "LQR gain (4.47), state order of (4.42)")
-        + matrix_parameter("L", (8, 4), "", "estimator gain (4.48) (printed transposed)")
+        + ESTIMATOR_GAIN
         + matrix_parameter("K_r", (2, 2), "", "reference gain (4.78) on (r_x, r_y)")
     )
 
