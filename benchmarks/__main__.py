@@ -1,6 +1,6 @@
-"""``python -m benchmarks``: the issue 6 benchmark (see benchmarks/cosim_bench.py)."""
+"""``python -m benchmarks``: the master against OSP libcosim and direct calls (``cosim bench``)."""
 
-from benchmarks.cosim_bench import main
-from cosim.fmi import exit_skipping_teardown
+from pendulum3d.cosim.bench import main
+from pendulum3d.cosim.fmi import exit_skipping_teardown
 
-exit_skipping_teardown(main())  # the process loaded pythonfmu FMUs (see cosim.fmi)
+exit_skipping_teardown(main())  # the process loaded pythonfmu FMUs (see pendulum3d.cosim.fmi)

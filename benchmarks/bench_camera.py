@@ -1,6 +1,6 @@
 """Time per camera sample (pure model) in image and geometric mode.
 
-Run: ``python benchmarks/bench_camera.py [--samples N]``. Issue 6 target: 120 s of
+Run: ``python benchmarks/bench_camera.py [--samples N]``. Target: 120 s of
 simulated time at 8 ms frames is 15000 image-mode samples; aim <= 40 us per sample.
 The trajectory is regulation-like (angles of a few degrees, cart within 2 cm), so the ROI
 tracker stays on the ball as in a balanced run. Best of three repetitions.
@@ -12,7 +12,7 @@ import argparse
 import math
 import time
 
-from camera.config import CameraParameters, build_camera
+from pendulum3d.camera.config import CameraParameters, build_camera
 
 L = 0.5
 

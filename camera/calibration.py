@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from camera.geometry import CameraGeometry, InverseMapping, rotation_table
-from camera.vision import BACKGROUND_LEVEL, BALL_LEVEL, ImageSensor, detect_pattern
+from pendulum3d.camera.geometry import CameraGeometry, InverseMapping, rotation_table
+from pendulum3d.camera.vision import BACKGROUND_LEVEL, BALL_LEVEL, ImageSensor, detect_pattern
 
 PATTERN_ROWS = PATTERN_COLUMNS = 7  # Figure 5.2: 49 circles
 PATTERN_PITCH = 0.025  # [m], 5.1: +-7.5 cm in 7 steps

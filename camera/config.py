@@ -10,10 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from camera.calibration import Calibration, calibrate
-from camera.geometry import CameraGeometry
-from camera.model import CameraModel
-from camera.vision import ImageSensor
+from pendulum3d.camera.calibration import Calibration, calibrate
+from pendulum3d.camera.geometry import CameraGeometry
+from pendulum3d.camera.model import CameraModel
+from pendulum3d.camera.vision import ImageSensor
 
 
 @dataclass(frozen=True)

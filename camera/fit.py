@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
-from camera.geometry import InverseMapping
+from pendulum3d.camera.geometry import InverseMapping
 
 
 def fit_inverse_mapping(

@@ -1,6 +1,6 @@
 """The camera as a sampled, delayed sensor: the pure model behind Camera.fmu.
 
-Timing (issue 2): sample ``k`` is taken at ``k * period`` (integer index, never an
+Timing: sample ``k`` is taken at ``k * period`` (integer index, never an
 accumulated float time) with the inputs held over the step that contains that instant;
 its measurement becomes visible at ``k * period + delay + transfer_delay`` (thesis 6.2:
 the optional 1 ms host-to-target transfer) and is held until the next one is visible.
@@ -21,8 +21,8 @@ from collections import deque
 
 import numpy as np
 
-from camera.geometry import CameraGeometry, InverseMapping, angles_from_positions
-from camera.vision import BALL_LEVEL, NOISE_OFFSETS, SUBPIXEL, ImageSensor
+from pendulum3d.camera.geometry import CameraGeometry, InverseMapping, angles_from_positions
+from pendulum3d.camera.vision import BALL_LEVEL, NOISE_OFFSETS, SUBPIXEL, ImageSensor
 
 MODES = ("image", "geometric")
 TIME_TOLERANCE = 1e-9  # [s] on sample and visibility instants

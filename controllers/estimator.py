@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from controllers.linear_model import NominalPlant, axis_matrices, plant_matrices
+from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices, plant_matrices
 
 #: Output matrix of one axis: the measured (angle, cart position) of (4.42).
 AXIS_C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])

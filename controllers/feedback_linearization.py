@@ -19,7 +19,7 @@ Notes on the printed equations (checked here by computing T from (4.7)):
   A(x), b(x) (and (4.40)) are right and used;
 * (4.60)'s F is (4.16) with the coefficients of (4.56): a_0 = 0,
   a_1 = -g sin(psi)/(l tau psi), a_2 = -g sin(psi)/(l psi), a_3 = 1/tau;
-* the printed (4.61)/(4.64) do not follow from the stated weights (DESIGN.md section 8):
+* the printed (4.61)/(4.64) do not follow from the stated weights (docs/thesis-reproduction.md):
   the gains are computed from the stated weights and the difference is recorded in
   docs/thesis-reproduction.md (part B).
 
@@ -34,13 +34,13 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from controllers.estimator import (
+from pendulum3d.controllers.estimator import (
     NOMINAL_PLANT,
     EstimatedLaw,
     TransitionCache,
     design_estimator,
 )
-from controllers.linear_model import NominalPlant
+from pendulum3d.controllers.linear_model import NominalPlant
 
 #: ITAE coefficients of s^4 + 2.1 w s^3 + 3.4 w^2 s^2 + 2.7 w^3 s + w^4 (4.58).
 ITAE_STEP_COEFFICIENTS = (1.0, 2.7, 3.4, 2.1)
@@ -116,6 +116,34 @@ def itae_ramp_matrices(omega_n: float) -> tuple[np.ndarray, np.ndarray]:
     A_m = np.array([[0.0, 1.0], [-(omega_n**2), -ITAE_RAMP_COEFFICIENT * omega_n]])
     B_m = np.array([[0.0], [omega_n**2]])
     return A_m, B_m
+
+
+class RampReferenceModel:
+    """The reference model (4.82)/(4.100) of :func:`itae_ramp_matrices`, advanced exactly.
+
+    ``x_m, x_m_dot`` [m, m/s] follow ``x_m'' = -omega_n^2 x_m - 3.2 omega_n x_m' +
+    omega_n^2 r`` with ``r`` held over each step (its exact zero-order-hold transition).
+    """
+
+    def __init__(self, omega_n: float):
+        self._transitions = TransitionCache(*itae_ramp_matrices(omega_n))
+        self._h = 0.0
+        self._rows = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # rows of [Phi | Gamma] for h
+        self.reset()
+
+    def reset(self) -> None:
+        """At rest at the centre."""
+        self.x_m = 0.0
+        self.x_m_dot = 0.0
+
+    def advance(self, r: float, h: float) -> None:
+        """Advance over ``h`` [s] with the reference ``r`` [m] held."""
+        if h != self._h:
+            self._rows, self._h = self._transitions.rows(h), h
+        (p00, p01, g0), (p10, p11, g1) = self._rows
+        x_m, x_m_dot = self.x_m, self.x_m_dot
+        self.x_m = p00 * x_m + p01 * x_m_dot + g0 * r
+        self.x_m_dot = p10 * x_m + p11 * x_m_dot + g1 * r
 
 
 def state_dependent_matrices(
@@ -361,25 +389,20 @@ class OutputTrackingMrac:
     """
 
     def __init__(self, omega_m: float, T_bar: ArrayLike, T: ArrayLike):
-        A_m, B_m = itae_ramp_matrices(omega_m)
+        self.model = RampReferenceModel(omega_m)
         self._T_bar = tuple(float(value) for value in T_bar)
         self._T = tuple(float(value) for value in T)
-        self._transitions = TransitionCache(A_m, B_m)
-        self._h = 0.0
-        self._rows = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # rows of [Phi | Gamma] for h
         self.reset()
 
     def reset(self) -> None:
         """Reference model at rest at the centre, integral gains zero."""
-        self.x_m = 0.0
-        self.x_m_dot = 0.0
+        self.model.reset()
         self.K_I = [0.0, 0.0, 0.0, 0.0]
 
     def step(self, r: float, output: float, h: float) -> float:
         """New input v for reference ``r`` [m] and tracked output [m]; advances over ``h``."""
-        if h != self._h:
-            self._rows, self._h = self._transitions.rows(h), h
-        x_m, x_m_dot = self.x_m, self.x_m_dot
+        model = self.model
+        x_m, x_m_dot = model.x_m, model.x_m_dot
         e = x_m - output
         t0, t1, t2, t3 = self._T_bar
         K_I = self.K_I
@@ -396,9 +419,7 @@ class OutputTrackingMrac:
         K_I[1] += eh * x_m_dot * T1
         K_I[2] += eh * r * T2
         K_I[3] += eh * e * T3
-        (p00, p01, g0), (p10, p11, g1) = self._rows
-        self.x_m = p00 * x_m + p01 * x_m_dot + g0 * r
-        self.x_m_dot = p10 * x_m + p11 * x_m_dot + g1 * r
+        model.advance(r, h)
         return v
 
 

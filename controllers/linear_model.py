@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import numpy as np
 
 #: State order of (4.42): psi, psi_dot, x, x_dot, vartheta, vartheta_dot, y, y_dot.
-STATE_NAMES = ("psi", "psi_dot", "x", "x_dot", "vartheta", "vartheta_dot", "y", "y_dot")
 
 
 @dataclass(frozen=True)

@@ -25,21 +25,21 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from controllers.estimator import (
+from pendulum3d.controllers.estimator import (
     NOMINAL_PLANT,
     EstimatedLaw,
-    TransitionCache,
     design_estimator,
 )
-from controllers.feedback_linearization import (
+from pendulum3d.controllers.feedback_linearization import (
     OMEGA_N_REFERENCE,
+    RampReferenceModel,
     itae_ramp_matrices,
     itae_step_matrices,
     state_dependent_matrices,
     transformation_matrix,
 )
-from controllers.linear_model import NominalPlant, axis_matrices
-from controllers.state_feedback import design_state_feedback_tracking
+from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices
+from pendulum3d.controllers.state_feedback import design_state_feedback_tracking
 
 #: LQR weights of the initial gains on (4.70), 4.2.1.4.
 INITIAL_Q_DIAG = (5000.0, 0.0, 1.0, 0.0)
@@ -303,27 +303,22 @@ class MracTrackingAxis:
         self._gamma_cart = _floats(gamma_cart, 3)
         self._gamma_angle = _floats(gamma_angle, 3)
         self._initial = (*_floats(K_x, 2), *_floats(K_psi, 2), float(K_r))
-        A_m, B_m = itae_ramp_matrices(omega_n)
-        self._transitions = TransitionCache(A_m, B_m)
-        self._h = 0.0
-        self._rows = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # rows of [Phi | Gamma] for h
+        self.model = RampReferenceModel(omega_n)
         self.reset()
 
     def reset(self) -> None:
         """Gains back to their initial values, reference model at rest at the centre."""
         self.K = list(self._initial)  # K_x1, K_x2, K_psi1, K_psi2, K_r
-        self.x_m = 0.0
-        self.x_m_dot = 0.0
+        self.model.reset()
 
     def step(
         self, angle: float, rate: float, position: float, velocity: float, r: float, h: float
     ) -> float:
         """Voltage [V] for the state and reference ``r`` [m]; advances model and gains."""
-        if h != self._h:
-            self._rows, self._h = self._transitions.rows(h), h
         K = self.K
         u = K[4] * r + K[0] * position + K[1] * velocity + K[2] * angle + K[3] * rate  # (4.81)
-        x_m, x_m_dot = self.x_m, self.x_m_dot
+        model = self.model
+        x_m, x_m_dot = model.x_m, model.x_m_dot
         p12, p22 = self._p12, self._p22
         s_cart = -h * (p12 * (x_m - position) + p22 * (x_m_dot - velocity))
         s_angle = -h * (p12 * -angle + p22 * -rate)
@@ -334,9 +329,7 @@ class MracTrackingAxis:
         g, g1, g2 = self._gamma_angle
         K[2] += s_angle * g1 * angle  # (4.87)
         K[3] += s_angle * g2 * rate
-        (p00, p01, b0), (p10, p11, b1) = self._rows
-        self.x_m = p00 * x_m + p01 * x_m_dot + b0 * r
-        self.x_m_dot = p10 * x_m + p11 * x_m_dot + b1 * r
+        model.advance(r, h)
         return u
 
 

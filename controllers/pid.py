@@ -1,6 +1,6 @@
 """PID controller with compensator of [Bro06] (4.2.1.1), the thesis's reference regulator.
 
-Figure 4.6, which shows the structure, is not in the text (DESIGN.md section 8); 4.2.1.5
+Figure 4.6, which shows the structure, is not in the text (docs/thesis-reproduction.md); 4.2.1.5
 gives only the compensator ``[z1 z2 p1 p2] = [6 6 1 15]`` and the gains
 ``[K_P K_D K_I]`` = [-1100 -10 -100] (angle) and [-360 0 -20] (cart position).  The
 structure used here, per axis (x with psi, y with vartheta)::
@@ -32,13 +32,13 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from controllers.estimator import (
+from pendulum3d.controllers.estimator import (
     NOMINAL_PLANT,
     EstimatedLaw,
     TransitionCache,
     design_estimator,
 )
-from controllers.linear_model import NominalPlant
+from pendulum3d.controllers.linear_model import NominalPlant
 
 #: Compensator zeros and poles [z1, z2, p1, p2] [rad/s], 4.2.1.5.
 COMPENSATOR = (6.0, 6.0, 1.0, 15.0)

@@ -23,7 +23,8 @@ class ReferenceParameters:
         0.5 rad/s in the varying case).
     omega_rate : float
         d(omega)/dt [rad/s^2]: 0 for the constant case, 0.01 for
-        omega(t) = 0.01 (t - 30) + 0.5 (4.2.2.5; DESIGN.md §8 on the conclusion's 0.1 t).
+        omega(t) = 0.01 (t - 30) + 0.5 (4.2.2.5; the conclusion's 0.1 t is a misprint,
+        docs/thesis-reproduction.md).
     ramp_start, circle_start : float
         Start of the ramp (10 s) and of the circle (30 s), Table 4.1 [s].
     ramp_rate : float

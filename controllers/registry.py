@@ -1,22 +1,48 @@
-"""The controllers of thesis chapter 4: stable identifiers, FMU names and problem class."""
+"""The controllers of thesis chapter 4: identifiers, design functions, laws, problem class.
+
+Each entry holds the design function and the control-law class themselves, so every caller
+of ``design_state_feedback`` can be found by searching for the name.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+
+from pendulum3d.controllers.feedback_linearization import (
+    FeedbackLinearizationLaw,
+    FeedbackLinearizationMracLaw,
+    design_feedback_linearization,
+    design_feedback_linearization_mrac,
+)
+from pendulum3d.controllers.mrac import MracLaw, MracTrackingLaw, design_mrac, design_mrac_tracking
+from pendulum3d.controllers.pid import PidLaw, design_pid
+from pendulum3d.controllers.robust_tracking import RobustTrackingLaw, design_robust_tracking
+from pendulum3d.controllers.state_feedback import (
+    StateFeedbackLaw,
+    design_state_feedback,
+    design_state_feedback_tracking,
+)
+
+PROBLEMS = ("regulation", "tracking")
 
 
 @dataclass(frozen=True)
 class ControllerInfo:
-    """One controller FMU.
+    """One controller.
 
     Attributes
     ----------
     id : str
         Stable identifier used in scenario files and on the command line.
     model_identifier : str
-        FMU model identifier (also the FMU file name and the slave class name).
-    module : str
-        Module of ``controllers`` holding the design function and the control law.
+        Its FMU's model identifier (also the FMU file name and the slave class name).
+    design : callable
+        ``design(**options) -> dict`` of gain arrays, from the thesis's weights; the
+        build bakes its result into the FMU's parameters.
+    law : type
+        The control law, with ``reset()`` and
+        ``step(psi, vartheta, x, y, r_x, r_y, h) -> (V_x, V_y)``.
     section : str
         Thesis section that defines the controller.
     problem : {"regulation", "tracking"}
@@ -27,25 +53,22 @@ class ControllerInfo:
 
     id: str
     model_identifier: str
-    module: str
+    design: Callable[..., dict]
+    law: type
     section: str
     problem: str
     title: str
-
-    @property
-    def script(self) -> str:
-        """File name of the FMU shell inside ``controllers/``."""
-        return f"{self.id}_fmu.py"
 
 
 CONTROLLERS: dict[str, ControllerInfo] = {
     info.id: info
     for info in (
-        ControllerInfo("pid", "Pid", "pid", "4.2.1.1", "regulation", "PID"),
+        ControllerInfo("pid", "Pid", design_pid, PidLaw, "4.2.1.1", "regulation", "PID"),
         ControllerInfo(
             "state_feedback",
             "StateFeedback",
-            "state_feedback",
+            design_state_feedback,
+            StateFeedbackLaw,
             "4.2.1.2",
             "regulation",
             "State Feedback",
@@ -53,16 +76,18 @@ CONTROLLERS: dict[str, ControllerInfo] = {
         ControllerInfo(
             "feedback_linearization",
             "FeedbackLinearization",
-            "feedback_linearization",
+            design_feedback_linearization,
+            FeedbackLinearizationLaw,
             "4.2.1.3",
             "regulation",
             "Non-linear",
         ),
-        ControllerInfo("mrac", "Mrac", "mrac", "4.2.1.4", "regulation", "MRAC"),
+        ControllerInfo("mrac", "Mrac", design_mrac, MracLaw, "4.2.1.4", "regulation", "MRAC"),
         ControllerInfo(
             "state_feedback_tracking",
             "StateFeedbackTracking",
-            "state_feedback",
+            design_state_feedback_tracking,
+            StateFeedbackLaw,
             "4.2.2.1",
             "tracking",
             "State Feedback",
@@ -70,7 +95,8 @@ CONTROLLERS: dict[str, ControllerInfo] = {
         ControllerInfo(
             "mrac_tracking",
             "MracTracking",
-            "mrac",
+            design_mrac_tracking,
+            MracTrackingLaw,
             "4.2.2.2",
             "tracking",
             "MRAC",
@@ -78,7 +104,8 @@ CONTROLLERS: dict[str, ControllerInfo] = {
         ControllerInfo(
             "robust_tracking",
             "RobustTracking",
-            "robust_tracking",
+            design_robust_tracking,
+            RobustTrackingLaw,
             "4.2.2.3",
             "tracking",
             "Robust Tracking",
@@ -86,7 +113,8 @@ CONTROLLERS: dict[str, ControllerInfo] = {
         ControllerInfo(
             "feedback_linearization_mrac",
             "FeedbackLinearizationMrac",
-            "feedback_linearization",
+            design_feedback_linearization_mrac,
+            FeedbackLinearizationMracLaw,
             "4.2.2.4",
             "tracking",
             "Non-linear-MRAC",

@@ -13,14 +13,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controllers.estimator import (
+from pendulum3d.controllers.estimator import (
     NOMINAL_PLANT,
     EstimatedLaw,
     TransitionCache,
     design_estimator,
 )
-from controllers.linear_model import NominalPlant, plant_matrices
-from controllers.state_feedback import ESTIMATOR_Q_DIAG, ESTIMATOR_R_DIAG, POSITION_C
+from pendulum3d.controllers.linear_model import NominalPlant, plant_matrices
+from pendulum3d.controllers.state_feedback import ESTIMATOR_Q_DIAG, ESTIMATOR_R_DIAG, POSITION_C
 
 #: State weights of 4.2.2.3 for the state order of (4.98):
 #: (eta_x, eta_x_dot, eta_y, eta_y_dot, psi, psi_dot, x, x_dot, vartheta, ..., y_dot).

@@ -11,15 +11,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controllers.estimator import NOMINAL_PLANT, EstimatedLaw, design_estimator
-from controllers.linear_model import NominalPlant, plant_matrices
+from pendulum3d.controllers.estimator import NOMINAL_PLANT, EstimatedLaw, design_estimator
+from pendulum3d.controllers.linear_model import NominalPlant, plant_matrices
 
 #: State weights of (4.46), 4.2.1.2 [Bro06]; state order of (4.42).
 Q_DIAG = (30.0, 0.0, 1000.0, 0.0, 30.0, 0.0, 1000.0, 0.0)
 #: Input weights as printed in 4.2.1.2.
 R_DIAG_STATED = (0.0038, 0.0038)
 #: Input weights that reproduce the printed (4.47): x uses 0.004 (its position gain is
-#: sqrt(1000/0.004) = 500.00 exactly), y the stated 0.0038 (DESIGN.md section 8).
+#: sqrt(1000/0.004) = 500.00 exactly), y the stated 0.0038 (docs/thesis-reproduction.md).
 R_DIAG_PRINTED_K = (0.004, 0.0038)
 #: Estimator weights of (4.48), 4.2.1.2 [Bro06].
 ESTIMATOR_Q_DIAG = (10.0, 10.0, 1000.0, 10.0, 10.0, 10.0, 1000.0, 10.0)

@@ -1,5 +1,5 @@
-"""``python -m cosim`` is the ``cosim`` command."""
+"""``python -m pendulum3d.cosim`` is the ``cosim`` command."""
 
-from cosim.cli import console_main
+from pendulum3d.cosim.cli import console_main
 
 console_main()

@@ -10,34 +10,38 @@ For each FMU:
   ``doStep`` calls, read every Real output and require it finite, terminate, free) in our
   master's FMU wrapper (fmpy) and in OSP libcosim (libcosimpy).
 
-Each smoke run happens in a fresh Python process of its own (``python -m cosim.check
---smoke master|libcosim FMU``): all pythonfmu FMUs of one process share one interpreter
-(DESIGN.md section 7), so only a fresh process shows that an FMU runs the code it carries,
-and a crash of one importer takes down only that cell of the table.
+Each smoke run happens in a fresh Python process of its own
+(:mod:`pendulum3d.cosim.commands.isolated`): all pythonfmu FMUs of one process share one
+interpreter (and one copy of each bundled module), so only a fresh process shows that an
+FMU runs the code it carries, and a crash of one importer takes down only that cell of
+the table.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
 import subprocess
 import sys
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from pendulum3d.cosim.fmi import NANOSECONDS
+from pendulum3d.cosim.fmu_archive import FmuArchiveError, require_archive
+from pendulum3d.fmus.catalogue import FMUS_ROOT
 
 CHECKS = ("fmpy", "xsd", "semantic", "master", "libcosim")
 #: Macro steps of a smoke run (at the FMU's own step, see :func:`smoke_step`).
 SMOKE_STEPS = 10
 #: Seconds a smoke-run process may take before it counts as hung.
 SMOKE_TIMEOUT_S = 120.0
-NANOSECONDS = 1_000_000_000  # libcosim's time unit
+#: The module the fresh processes run.
+ISOLATED = "pendulum3d.cosim.commands.isolated"
 
 
 class FmuInputError(ValueError):
-    """The file given is not an FMU (missing, unreadable, no modelDescription.xml)."""
+    """The file given is not an FMU (missing, unreadable, unsafe, no modelDescription.xml)."""
 
 
 @dataclass
@@ -60,16 +64,12 @@ class FmuCheck:
 
 
 def require_fmu(path: Path) -> None:
-    """Raise :class:`FmuInputError` unless ``path`` is a zip holding a modelDescription.xml."""
-    if not path.is_file():
-        raise FmuInputError(f"{path}: no such file")
+    """Raise :class:`FmuInputError` unless ``path`` is a safe FMU archive
+    (:func:`pendulum3d.cosim.fmu_archive.require_archive`)."""
     try:
-        with zipfile.ZipFile(path) as archive:
-            archive.getinfo("modelDescription.xml")
-    except zipfile.BadZipFile:
-        raise FmuInputError(f"{path}: not an FMU (not a zip archive)") from None
-    except KeyError:
-        raise FmuInputError(f"{path}: not an FMU (no modelDescription.xml)") from None
+        require_archive(path)
+    except FmuArchiveError as error:
+        raise FmuInputError(f"{path}: {error}") from None
 
 
 # -- validators ------------------------------------------------------------------------------
@@ -156,7 +156,7 @@ def smoke_run_master(path: Path) -> str:
     """
     import fmpy
 
-    from cosim.fmi import FmuInstance
+    from pendulum3d.cosim.fmi import FmuInstance
 
     description = fmpy.read_model_description(str(path))
     step = smoke_step(description)
@@ -218,7 +218,7 @@ def smoke_in_subprocess(kind: str, path: Path) -> tuple[bool, str]:
     (bool, str)
         Whether it passed, and its summary or error (the last line the process wrote).
     """
-    command = [sys.executable, "-m", "cosim.check", "--smoke", kind, str(path.resolve())]
+    command = [sys.executable, "-m", ISOLATED, "smoke", kind, str(path.resolve())]
     try:
         done = subprocess.run(
             command,
@@ -287,42 +287,10 @@ def format_table(results: list[FmuCheck], checks: tuple[str, ...] = CHECKS) -> s
     return "\n".join(lines)
 
 
-def _main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m cosim.check",
-        description="One smoke run (used by cosim check), or rewrite the reference results.",
-    )
-    parser.add_argument("--smoke", choices=sorted(SMOKE_RUNS))
-    parser.add_argument("fmu", type=Path, nargs="?")
-    parser.add_argument(
-        "--write-references",
-        action="store_true",
-        help="rebuild what is stale and rewrite docs/fmus/<id>/<id>_ref.csv of every FMU",
-    )
-    args = parser.parse_args(argv)
-    if args.write_references:
-        from cosim.build import build_all
-
-        for identifier, path in build_all().items():
-            print(write_reference_result(identifier, path))
-        return 0
-    if args.smoke is None or args.fmu is None:
-        parser.error("--smoke KIND FMU or --write-references")
-    try:
-        answer = {"ok": True, "text": SMOKE_RUNS[args.smoke](args.fmu)}
-    except Exception as error:  # noqa: BLE001 - reported to the parent as a failed check
-        answer = {"ok": False, "text": f"{type(error).__name__}: {error}".strip()}
-    sys.stdout.write("\n" + json.dumps(answer) + "\n")
-    sys.stdout.flush()
-    return 0 if answer["ok"] else 1
-
-
-# -- reference results (docs/fmus/<model identifier>/) ------------------------------------------
+# -- reference results (fmus/<model identifier>/) -----------------------------------------------
 def reference_files(model_identifier: str) -> tuple[Path, Path]:
     """``(<id>_ref.json, <id>_ref.csv)`` of an FMU: the setup and the result it gives."""
-    from cosim.build import DOCS_ROOT
-
-    folder = DOCS_ROOT / model_identifier
+    folder = FMUS_ROOT / model_identifier
     return folder / f"{model_identifier}_ref.json", folder / f"{model_identifier}_ref.csv"
 
 
@@ -369,9 +337,3 @@ def write_reference_result(model_identifier: str, fmu: Path) -> Path:
     result = simulate_reference(fmu, json.loads(setup_file.read_text()))
     fmpy.util.write_csv(str(result_file), result)
     return result_file
-
-
-if __name__ == "__main__":  # the subprocess of a check or an SSP run
-    from cosim.fmi import exit_skipping_teardown
-
-    exit_skipping_teardown(_main(sys.argv[1:]))

@@ -1,4 +1,4 @@
-"""The ``cosim`` command line: one subcommand per module of :mod:`cosim.commands`.
+"""The ``cosim`` command line: one subcommand per module of :mod:`pendulum3d.cosim.commands`.
 
 Exit codes: 0 success; 1 a run that failed (an FMU error, NaN, Ctrl-C); 2 bad input
 (scenario, FMU, arguments), reported as one line on stderr without a traceback.
@@ -7,25 +7,26 @@ Exit codes: 0 success; 1 a run that failed (an FMU error, NaN, Ctrl-C); 2 bad in
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import sys
 
-#: Subcommand modules in cosim/commands/, in the order ``--help`` lists them.
-COMMANDS = (
-    "run",
-    "build",
-    "list",
-    "design",
-    "compare",
-    "calibrate",
-    "check",
-    "export",
-    "bench",
+from pendulum3d.cosim.commands import (
+    EXIT_BAD_INPUT,
+    EXIT_BROKEN_PIPE,
+    EXIT_INTERRUPTED,
+    bench,
+    build,
+    calibrate,
+    check,
+    compare,
+    design,
+    export,
+    run,
 )
+from pendulum3d.cosim.commands import list as list_command
 
-EXIT_BAD_INPUT = 2
-EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a writer whose reader left
+#: The subcommands, in the order ``--help`` lists them.
+COMMANDS = (run, build, list_command, design, compare, calibrate, check, export, bench)
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -47,14 +48,8 @@ def make_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(
         dest="command", metavar="COMMAND", parser_class=ArgumentParser
     )
-    for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"cosim.commands.{name}")
-        except ModuleNotFoundError as error:
-            if error.name != f"cosim.commands.{name}":
-                raise
-            continue
-        module.add_parser(subparsers)
+    for command in COMMANDS:
+        command.add_parser(subparsers)
     return parser
 
 
@@ -69,16 +64,16 @@ def main(argv: list[str] | None = None) -> int:
         return args.main(args)
     except KeyboardInterrupt:
         print("cosim: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 def console_main() -> None:
-    """The ``cosim`` console script and ``python -m cosim``: :func:`main`, then exit.
+    """The ``cosim`` console script and ``python -m pendulum3d.cosim``: :func:`main`, then exit.
 
-    The process ends through :func:`cosim.fmi.exit_skipping_teardown` (pythonfmu's
+    The process ends through :func:`pendulum3d.cosim.fmi.exit_skipping_teardown` (pythonfmu's
     exit-time use-after-free would otherwise make the exit code random).
     """
-    from cosim.fmi import exit_skipping_teardown
+    from pendulum3d.cosim.fmi import exit_skipping_teardown
 
     try:
         code = main()

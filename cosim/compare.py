@@ -8,9 +8,9 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from controllers.registry import CONTROLLERS
-from cosim.metrics import comparison_metrics, default_window_start
-from cosim.scenario import Scenario, load_scenario
+from pendulum3d.controllers.registry import CONTROLLERS
+from pendulum3d.cosim.metrics import comparison_metrics, default_window_start
+from pendulum3d.cosim.scenario import Scenario, load_scenario
 
 #: Columns of the printed table: (metric key, header, format).
 TABLE = (
@@ -45,7 +45,7 @@ def default_controllers(scenario: Scenario) -> list[str]:
 
 
 def _run_one(arguments) -> ControllerRun:
-    from cosim.run import run_scenario
+    from pendulum3d.cosim.run import run_scenario
 
     source, controller, fmu_dir = arguments
     result = run_scenario(source, controller=controller, write=False, fmu_dir=fmu_dir)
@@ -72,15 +72,13 @@ def compare(
     ScenarioError
         For a bad scenario or an unknown controller id.
     """
-    from cosim.build import build_all, default_fmu_dir
+    from pendulum3d.cosim.build import default_fmu_dir
 
-    scenario = load_scenario(scenario_path)
-    ids = controllers or default_controllers(scenario)
-    for cid in ids:  # validates each id with the scenario's error messages
-        load_scenario(scenario_path, controller=cid)
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
-    needed = {c.model_identifier for n, c in scenario.components.items() if n != "controller"}
-    build_all(fmu_dir, only=needed | {CONTROLLERS[c].model_identifier for c in ids})
+    scenario = load_scenario(scenario_path, fmu_dir=fmu_dir)
+    ids = controllers or default_controllers(scenario)
+    for cid in ids:  # validates each id with the scenario's messages, builds its FMU
+        load_scenario(scenario_path, controller=cid, fmu_dir=fmu_dir)
     workers = min(len(ids), workers or os.cpu_count() or 1)
     jobs = [(str(scenario_path), cid, fmu_dir) for cid in ids]
     if workers <= 1:
@@ -120,8 +118,8 @@ def format_table(runs: list[ControllerRun]) -> str:
 
 def write_comparison(out_dir: Path, scenario: Scenario, runs: list[ControllerRun]) -> Path:
     """comparison.csv/json, each controller's trajectories and the overlaid plots."""
-    from cosim.plots import plot_runs
-    from cosim.results import atomic_folder, write_csv
+    from pendulum3d.cosim.plots import plot_runs
+    from pendulum3d.cosim.results import atomic_folder, write_csv
 
     with atomic_folder(out_dir, "written by cosim compare\n") as staging:
         keys = [key for key, _, _ in TABLE]

@@ -3,15 +3,17 @@
 The four pure models are the very objects the FMU shells run: each shell class
 (``Pendulum3D``, ``Camera``, the controller's, ``Reference``) is instantiated in this
 process, receives the same start values as under the master (the build's baked gains,
-then the scenario's values, :func:`cosim.run.system_instances`) and initialises itself
-with its own ``exit_initialization_mode``.  The loop then calls the pure models directly:
+then the scenario's values) and initialises itself with its own
+``exit_initialization_mode``.  The loop then calls the pure models directly:
 ``PendulumModel.step``, ``CameraModel.step``, the control law's ``step`` and
-:func:`controllers.reference.reference`, wired as :data:`cosim.system.CONNECTIONS` in the
-Gauss-Seidel order :data:`cosim.system.ORDER` with the master's multi-rate semantics
-(``cosim/master.py``): the camera steps every ``period`` with ``step(t, period, ...)`` and
-its outputs become visible to the controller at ``t + period``; the controller sees the
-measurements, cart position and reference at ``t``; the plant integrates ``[t, t + h]``
-with the new voltages; the reference moves to ``t + h`` last.
+:func:`pendulum3d.controllers.reference.reference`, wired as
+:data:`pendulum3d.cosim.system.CONNECTIONS` in the Gauss-Seidel order
+:data:`pendulum3d.cosim.system.ORDER` with the master's multi-rate semantics
+(:mod:`pendulum3d.cosim.master`): the camera steps every ``period`` with
+``step(t, period, ...)`` and its outputs become visible to the controller at
+``t + period``; the controller sees the measurements, cart position and reference at
+``t``; the plant integrates ``[t, t + h]`` with the new voltages; the reference moves to
+``t + h`` last.
 
 So the difference between this loop and the FMU run is exactly the FMI coupling (the
 C++-to-Python bridge, the ctypes calls and the master's bookkeeping); the trajectories
@@ -20,19 +22,20 @@ agree to the last bit (``tests/test_direct.py``).
 
 from __future__ import annotations
 
-import importlib
-import math
 import time as wall_clock
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from cosim.build import baked_parameters, default_fmu_dir, fmu_specs
-from cosim.metrics import compute_metrics, default_window_start
-from cosim.run import system_instances
-from cosim.scenario import Scenario, load_scenario
-from cosim.system import ORDER
+from pendulum3d.controllers.reference import reference
+from pendulum3d.cosim.build import baked_parameters
+from pendulum3d.cosim.master import StopInfo, timed
+from pendulum3d.cosim.run import run_metrics
+from pendulum3d.cosim.scenario import Scenario, load_scenario
+from pendulum3d.cosim.system import ORDER
+from pendulum3d.fmus.catalogue import FMUS, slave_classes
+from pendulum3d.fmus.glue import on_nanosecond_grid
 
 #: Recorded columns, a subset of the FMU run's with the same names.
 COLUMNS = (
@@ -68,7 +71,7 @@ class DirectResult:
     columns : dict
         :data:`COLUMNS` -> 1-D array, one entry per recorded instant (SI units).
     metrics : dict
-        The closed-loop metrics of :func:`cosim.metrics.compute_metrics` plus ``fell``,
+        The closed-loop metrics of :func:`pendulum3d.cosim.run.run_metrics` plus ``fell``,
         ``steps``, ``simulated_time_s``, ``wall_time_s`` (the loop) and ``realtime_factor``.
     profile : dict or None
         With ``profile=True``: seconds spent in each model's calls and in the loop itself
@@ -80,7 +83,7 @@ class DirectResult:
     profile: dict[str, float] | None
 
 
-def initialised_shells(scenario: Scenario, start_time: float = 0.0) -> tuple[dict, dict]:
+def initialised_shells(scenario: Scenario, start_time: float = 0.0) -> dict:
     """The four FMU shell objects, given their start values and initialised, without FMI.
 
     Parameters
@@ -92,35 +95,30 @@ def initialised_shells(scenario: Scenario, start_time: float = 0.0) -> tuple[dic
 
     Returns
     -------
-    shells : dict
+    dict
         Instance name (``plant``, ``camera``, ``controller``, ``reference``) -> the shell
         after ``exit_initialization_mode``; its pure model is ``.model``, ``.law`` or
         ``.parameters``.
-    periods : dict
-        Instance name -> communication period [s] under the master, None for every step.
     """
-    specs = fmu_specs()
-    fmu_dir = default_fmu_dir()
-    paths = {identifier: fmu_dir / f"{identifier}.fmu" for identifier in specs}
-    shells, periods = {}, {}
-    for instance in system_instances(scenario, paths):
-        component = scenario.components[instance.name]
+    classes = slave_classes()
+    shells = {}
+    for name in ORDER:
+        component = scenario.components[name]
         if component.fmu is not None:
-            raise ValueError(f"{instance.name}: the direct baseline runs only our own models")
-        spec = specs[component.model_identifier]
-        module = importlib.import_module(
-            Path(spec.script).with_suffix("").as_posix().replace("/", ".")
-        )
-        shell = getattr(module, spec.model_identifier)(instance_name=instance.name)
+            raise ValueError(f"{name}: the direct baseline runs only our own models")
+        identifier = component.model_identifier
+        shell = classes[identifier](instance_name=name)
         setters = {variable.name: variable.setter for variable in shell.vars.values()}
-        for name, value in {**baked_parameters(spec), **instance.start_values}.items():
-            setters[name](value)
+        for parameter, value in {
+            **baked_parameters(FMUS[identifier]),
+            **component.start_values,
+        }.items():
+            setters[parameter](value)
         shell.setup_experiment(start_time, scenario.stop_time, None)
         shell.enter_initialization_mode()
         shell.exit_initialization_mode()
-        shells[instance.name] = shell
-        periods[instance.name] = instance.period
-    return shells, periods
+        shells[name] = shell
+    return shells
 
 
 def run_direct(
@@ -135,7 +133,8 @@ def run_direct(
     Parameters
     ----------
     scenario : path, dict or Scenario
-        As for :func:`cosim.run.run_scenario`; the algorithm must be Gauss-Seidel.
+        As for :func:`pendulum3d.cosim.run.run_scenario`; the algorithm must be
+        Gauss-Seidel.
     controller, stop_time : optional
         Overrides (as ``--controller``, ``--stop-time``).
     profile : bool
@@ -150,53 +149,27 @@ def run_direct(
     if scenario.algorithm != "gauss-seidel":
         raise ValueError("the direct baseline implements the Gauss-Seidel master only")
     assert ORDER == ("camera", "controller", "plant", "reference"), "loop below hard-wires it"
-    shells, periods = initialised_shells(scenario)
+    shells = initialised_shells(scenario)
     h = scenario.step
     n_steps = round(scenario.stop_time / h)
-    camera_every = round((periods["camera"] or h) / h)  # as the master schedules it
+    camera_every = round((scenario.components["camera"].period or h) / h)  # as the master
     record_every = round(scenario.output_interval / h)
     columns, wall_time, steps, fall_time, timers = _loop(
         shells, h, n_steps, camera_every, record_every, scenario.fall_limit, profile
     )
-    window_start = scenario.window_start
-    if window_start is None:
-        window_start = default_window_start(scenario.stop_time, scenario.problem)
-    metrics = {
-        "scenario": scenario.name,
-        "controller": scenario.controller_id,
-        "fell": fall_time is not None,
-        "fall_time_s": fall_time,
-        "simulated_time_s": steps * h,
-        "steps": steps,
-        **compute_metrics(columns, window_start),
-        "wall_time_s": wall_time,
-        "realtime_factor": steps * h / wall_time if wall_time > 0 else math.inf,
-    }
+    stop = None
+    if fall_time is not None:
+        stop = StopInfo("limit", fall_time, f"the pendulum fell at t = {fall_time:.3f} s")
     profile_result = None
     if profile:
         profile_result = dict(timers)
         profile_result["master"] = wall_time - sum(timers.values())
+    metrics = run_metrics(scenario, columns, stop, steps, wall_time, profile_result)
     return DirectResult(columns, metrics, profile_result)
 
 
-def _timed(function, timers: dict[str, float], name: str):
-    """``function`` wrapped to add its wall time to ``timers[name]``."""
-    clock = wall_clock.perf_counter
-
-    def timed(*args):
-        began = clock()
-        result = function(*args)
-        timers[name] += clock() - began
-        return result
-
-    return timed
-
-
 def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
-    """The Gauss-Seidel multi-rate loop of cosim/master.py on the pure models."""
-    from controllers.reference import reference
-    from cosim.slave import on_nanosecond_grid
-
+    """The Gauss-Seidel multi-rate loop of the master on the pure models."""
     plant_model, camera_model = shells["plant"].model, shells["camera"].model
     reference_parameters = shells["reference"].parameters
     plant_state = plant_model.state  # updated in place by PendulumModel.step
@@ -204,12 +177,13 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
     camera_step, law_step = camera_model.step, shells["controller"].law.step
     plant_step, ball_position = plant_model.step, plant_model.ball_position
     timers = {name: 0.0 for name in ORDER}
+    reference_at = reference
     if profile:
-        camera_step = _timed(camera_step, timers, "camera")
-        law_step = _timed(law_step, timers, "controller")
-        plant_step = _timed(plant_step, timers, "plant")
-        ball_position = _timed(ball_position, timers, "plant")
-        reference = _timed(reference, timers, "reference")
+        camera_step = timed(camera_step, timers, "camera")
+        law_step = timed(law_step, timers, "controller")
+        plant_step = timed(plant_step, timers, "plant")
+        ball_position = timed(ball_position, timers, "plant")
+        reference_at = timed(reference, timers, "reference")
     camera_period = on_nanosecond_grid(camera_every * h)  # the times every FMU sees
     h = on_nanosecond_grid(h)
 
@@ -225,7 +199,7 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
         camera_model.v,
     )
     V_x = V_y = 0.0  # the controller shells' start values
-    r_x, r_y = reference(0.0, reference_parameters)
+    r_x, r_y = reference_at(0.0, reference_parameters)
     fall_time = None
     steps = 0
     started = wall_clock.perf_counter()
@@ -254,7 +228,7 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
         V_x, V_y = law_step(m_psi, m_vartheta, plant_state[2], plant_state[6], r_x, r_y, h)
         plant_step(V_x, V_y, h)
         ball_X, ball_Y, ball_Z = ball_position()
-        r_x, r_y = reference(t + h, reference_parameters)
+        r_x, r_y = reference_at(t + h, reference_parameters)
         steps = k + 1
     wall_time = wall_clock.perf_counter() - started
     used = records[:row]

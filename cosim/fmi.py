@@ -22,8 +22,20 @@ import fmpy
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.model_description import ModelDescription
 
+# Our FMUs put their resources/ at the front of sys.path, with the model packages under the
+# namespace package pendulum3d: a model package not yet imported here would then be found
+# in an FMU's extraction folder, which is deleted when the FMU is freed.  The host's own
+# packages are imported first (their __init__ modules only), so every later import of a
+# model module comes from the host's copy.
+import pendulum3d.camera  # noqa: E402, F401
+import pendulum3d.controllers  # noqa: E402, F401
+import pendulum3d.fmus  # noqa: E402, F401
+import pendulum3d.plant  # noqa: E402, F401
+
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 FMI2_WARNING = 1
+#: Nanoseconds per second: the clock of integer-time importers (OSP libcosim).
+NANOSECONDS = 1_000_000_000
 
 #: fmi2DoStep(component, communication point, step size, noSetFMUStatePriorToCurrentPoint)
 _DO_STEP = ctypes.PYFUNCTYPE(

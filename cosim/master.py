@@ -15,9 +15,10 @@ The algorithm, per macro step k from t_k to t_k + h:
    the producer's output one macro step later.
 
 Everything the loop needs is resolved before it starts: value references and ctypes
-arrays per instance, a copy plan per input, and a schedule of prebuilt closures for each
-phase of the cycle of rates.  The loop itself does no lookups by name and no allocation
-beyond Python floats.
+arrays per instance, a copy plan per input, the FMI calls as closures over ready ctypes
+arguments, and for each phase of the cycle of periods the list of due instances.  The loop
+itself (:meth:`Master._simulate`, one macro step in the order above) does no lookups by
+name and no allocation beyond Python floats.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.fmi import (
+from pendulum3d.cosim.fmi import (
     FMI2_WARNING,
     FmuError,
     FmuInstance,
@@ -140,26 +141,188 @@ class StopSimulation(Exception):  # noqa: N818 - a stop, not an error
 
 
 class _Instance:
-    """Per-instance arrays and schedule data, prepared before the loop."""
+    """One instance as the loop uses it: its arrays and its prepared FMI calls.
 
-    def __init__(self, spec: InstanceSpec, fmu: FmuInstance, n: int):
-        self.spec, self.fmu, self.n = spec, fmu, n
-        self.period_multiple = n
-        outputs = [
+    Attributes
+    ----------
+    name : str
+    fmu : FmuInstance
+    every : int
+        Communication period in macro steps (1: a fast instance, stepped every step).
+    outputs : list of str
+        Its Real outputs in declared order (the recorded columns).
+    connected : list of str
+        The outputs some connection reads: a fast instance reads only these after each
+        step, the rest only before a recording instant.
+    inputs : list of str
+        Its connected inputs, in the order of ``in_values``.
+    copy_plan : list of (int, ctypes array, int)
+        Per input: its index in ``in_values``, the source's ``out_values``, the index there.
+    output_order : list of str
+        ``connected`` then the other outputs: the layout of ``out_values``.
+    out_values, in_values : ctypes arrays of fmi2Real
+        The latest outputs read and the inputs to set.
+    publish : callable
+        ``publish(t)``: read the outputs that are valid from ``t`` on into ``out_values``
+        (all of them for a slow instance, the connected ones for a fast instance).
+    read_unconnected : callable or None
+        ``read_unconnected(t)``: the fast instance's other outputs, for recording.
+    copy_inputs : callable
+        ``copy_inputs()``: fill ``in_values`` from the sources' ``out_values``.
+    set_and_step : callable
+        ``set_and_step(t)``: ``fmi2SetReal`` of the inputs and ``fmi2DoStep(t, period)``.
+    """
+
+    __slots__ = (
+        "name", "fmu", "every", "outputs", "connected", "inputs", "copy_plan",
+        "output_order", "out_values", "in_values", "publish", "read_unconnected",
+        "copy_inputs", "set_and_step",
+    )  # fmt: skip
+
+    def __init__(self, spec: InstanceSpec, fmu: FmuInstance, every: int):
+        self.name, self.fmu, self.every = spec.name, fmu, every
+        self.outputs = [
             v.name
             for v in fmu.model_description.modelVariables
             if v.causality == "output" and v.type == "Real"
         ]
-        self.outputs = outputs
-        self.hot: list[str] = []  # outputs read after every doStep (connected ones)
+        self.connected: list[str] = []
         self.inputs: list[str] = []
-        self.copy_plan: list[tuple[int, object, int]] = []
+        self.copy_plan: list[tuple[int, ctypes.Array, int]] = []
+
+    def prepare(self, step: float) -> None:
+        """Lay out the arrays and build the FMI calls, once ``connected`` and ``inputs``
+        are known (the copy plan, which needs every source's layout, comes after)."""
+        fmu = self.fmu
+        self.output_order = self.connected + [n for n in self.outputs if n not in self.connected]
+        self.out_values = real_array(len(self.output_order))
+        self.in_values = real_array(len(self.inputs))
+        n_connected = len(self.connected)
+        if self.every > 1:
+            self.publish = self._reader(0, len(self.output_order))
+            self.read_unconnected = None
+        else:
+            self.publish = self._reader(0, n_connected)
+            has_more = n_connected < len(self.output_order)
+            self.read_unconnected = self._reader(n_connected, None) if has_more else None
+        self.set_and_step = self._stepper(
+            reference_array([fmu.value_reference(n) for n in self.inputs]), self.every * step
+        )
+
+    def read_all(self, t: float) -> None:
+        """Read every output (before the loop: the values after initialisation)."""
+        self._reader(0, None)(t)
+
+    # The calls below are closures over ready ctypes arguments and local names: they run
+    # up to four times per instance and macro step, where attribute lookups would add up.
+    def _reader(self, first: int, last: int | None):
+        """``read(t)``: outputs ``first:last`` of ``output_order`` into ``out_values``."""
+        last = len(self.output_order) if last is None else last
+        get_real, component, name = (
+            self.fmu.get_real_function,
+            self.fmu.component_pointer,
+            self.name,
+        )
+        all_references = reference_array([self.fmu.value_reference(n) for n in self.output_order])
+        references = (ReferenceArray * (last - first)).from_buffer_copy(
+            all_references, first * ctypes.sizeof(ReferenceArray)
+        )
+        values = (RealArray * (last - first)).from_buffer(
+            self.out_values, first * ctypes.sizeof(RealArray)
+        )
+        size = ctypes.c_size_t(last - first)
+
+        def read(t):
+            status = get_real(component, references, size, values)
+            if status > FMI2_WARNING:
+                raise FmuError(name, "fmi2GetReal", status, t)
+
+        return read
+
+    def copier(self):
+        """``copy_inputs()`` following the complete ``copy_plan``."""
+        plan, in_values = tuple(self.copy_plan), self.in_values
+
+        def copy_inputs():
+            for target_index, source_values, source_index in plan:
+                in_values[target_index] = source_values[source_index]
+
+        return copy_inputs
+
+    def _stepper(self, in_references: ctypes.Array, period: float):
+        component, name = self.fmu.component_pointer, self.name
+        set_real, do_step = self.fmu.set_real_function, self.fmu.do_step_function
+        in_values, n_inputs = self.in_values, len(self.inputs)
+        size = ctypes.c_size_t(n_inputs)
+
+        def set_and_step(t):
+            if n_inputs:
+                status = set_real(component, in_references, size, in_values)
+                if status > FMI2_WARNING:
+                    raise FmuError(name, "fmi2SetReal", status, t)
+            status = do_step(component, t, period, 1)
+            if status > FMI2_WARNING:
+                raise FmuError(name, "fmi2DoStep", status, t)
+
+        return set_and_step
+
+    def time_calls(self, timers: dict[str, float]) -> None:
+        """Add the wall time of this instance's FMI calls to ``timers[name]`` (profiling)."""
+        self.publish = timed(self.publish, timers, self.name)
+        self.set_and_step = timed(self.set_and_step, timers, self.name)
 
 
-def _real_output_order(instance: _Instance) -> list[str]:
-    """Hot outputs first, then the record-only ones (a slow instance reads all of them)."""
-    rest = [name for name in instance.outputs if name not in instance.hot]
-    return instance.hot + rest
+class _Recorder:
+    """The recorded rows: every output of every instance at each recording instant.
+
+    Also the place where a run is stopped for a non-finite value or a broken limit.
+    """
+
+    def __init__(self, instances: list[_Instance], n_rows: int, limits: Sequence[Limit]):
+        self.names = ["time"]
+        self.slices = []
+        for instance in instances:
+            first = len(self.names)
+            self.names += [f"{instance.name}.{n}" for n in instance.output_order]
+            view = np.frombuffer(instance.out_values, dtype=np.float64)
+            self.slices.append((first, len(self.names), view))
+        self.rows = np.full((n_rows, len(self.names)), np.nan)
+        self.count = 0
+        self.limits = [(self.names.index(limit.column), limit) for limit in limits]
+        self.unconnected_reads = [
+            i.read_unconnected for i in instances if i.read_unconnected is not None
+        ]
+
+    def record(self, t: float) -> None:
+        """Store the outputs at ``t``; StopSimulation on NaN or a broken limit."""
+        for read in self.unconnected_reads:
+            read(t)
+        values = self.rows[self.count]
+        values[0] = t
+        for first, last, view in self.slices:
+            values[first:last] = view
+        self.count += 1
+        if not np.isfinite(values).all():
+            bad = [self.names[j] for j in np.flatnonzero(~np.isfinite(values))]
+            raise StopSimulation(
+                StopInfo("nan", t, f"non-finite value in {', '.join(bad)} at t = {t:.6g} s")
+            )
+        for column, limit in self.limits:
+            if abs(values[column]) > limit.bound:
+                raise StopSimulation(
+                    StopInfo(
+                        "limit",
+                        t,
+                        f"{limit.reason} at t = {t:.3f} s (|{limit.column}| > {limit.bound:.6g})",
+                    )
+                )
+
+    def columns(self, instances: list[_Instance]) -> dict[str, np.ndarray]:
+        """The recorded columns, each instance's outputs in their declared order."""
+        used = self.rows[: self.count]
+        index = {name: j for j, name in enumerate(self.names)}
+        ordered = ["time"] + [f"{i.name}.{output}" for i in instances for output in i.outputs]
+        return {name: used[:, index[name]].copy() for name in ordered}
 
 
 class Master:
@@ -225,12 +388,11 @@ class Master:
         try:
             for spec in self.specs:
                 fmu = FmuInstance(spec.path, spec.name, log=self._on_log)
-                n = 1 if spec.period is None else _multiple(spec.period, self.step, spec.name)
-                instances.append(_Instance(spec, fmu, n))
-            by_name = {instance.spec.name: instance for instance in instances}
-            self._resolve_connections(by_name)
-            for instance in instances:
-                instance.fmu.set_start_values(instance.spec.start_values)
+                every = 1 if spec.period is None else _multiple(spec.period, self.step, spec.name)
+                instances.append(_Instance(spec, fmu, every))
+            self._connect({instance.name: instance for instance in instances})
+            for instance, spec in zip(instances, self.specs, strict=True):
+                instance.fmu.set_start_values(spec.start_values)
                 instance.fmu.initialize(start_time, stop_time)
             return self._simulate(instances, n_steps, start_time, progress, profile)
         finally:
@@ -244,7 +406,8 @@ class Master:
         if self._log_sink is not None:
             self._log_sink(message)
 
-    def _resolve_connections(self, by_name: dict[str, _Instance]) -> None:
+    def _connect(self, by_name: dict[str, _Instance]) -> None:
+        """Check every connection, lay out each instance's arrays and its copy plan."""
         for connection in self.connections:
             source_name, source_variable, target_name, target_variable = connection.split()
             for name, variable, role in (
@@ -257,23 +420,14 @@ class Master:
                 if declared is None or declared.causality != role:
                     raise KeyError(
                         f"connection {connection.source} -> {connection.target}: "
-                        f"{by_name[name].spec.path.name} has no {role} {variable!r}"
+                        f"{by_name[name].fmu.path.name} has no {role} {variable!r}"
                     )
             source = by_name[source_name]
-            if source_variable not in source.hot:
-                source.hot.append(source_variable)
+            if source_variable not in source.connected:
+                source.connected.append(source_variable)
             by_name[target_name].inputs.append(target_variable)
         for instance in by_name.values():
-            order = _real_output_order(instance)
-            instance.output_order = order
-            instance.out_references = reference_array(
-                [instance.fmu.value_reference(n) for n in order]
-            )
-            instance.out_values = real_array(len(order))
-            instance.in_references = reference_array(
-                [instance.fmu.value_reference(n) for n in instance.inputs]
-            )
-            instance.in_values = real_array(len(instance.inputs))
+            instance.prepare(self.step)
         for connection in self.connections:
             source_name, source_variable, target_name, target_variable = connection.split()
             source, target = by_name[source_name], by_name[target_name]
@@ -284,111 +438,49 @@ class Master:
                     source.output_order.index(source_variable),
                 )
             )
+        for instance in by_name.values():
+            instance.copy_inputs = instance.copier()
 
     # -- the loop ----------------------------------------------------------------------------
     def _simulate(self, instances, n_steps, start_time, progress, profile) -> MasterResult:
-        h = self.step
-        n_records = n_steps // self.record_every + 1
-        names = ["time"]
-        slices = []
+        h, record_every = self.step, self.record_every
+        recorder = _Recorder(instances, n_steps // record_every + 1, self.limits)
+        timers = {instance.name: 0.0 for instance in instances}
         for instance in instances:
-            first = len(names)
-            names += [f"{instance.spec.name}.{n}" for n in instance.output_order]
-            view = np.frombuffer(instance.out_values, dtype=np.float64)
-            slices.append((first, len(names), view))
-        records = np.full((n_records, len(names)), np.nan)
-        row_counter = [0]
-        limit_columns = [(names.index(lim.column), lim.bound, lim) for lim in self.limits]
-        timers: dict[str, float] = {instance.spec.name: 0.0 for instance in instances}
+            instance.read_all(start_time)  # the outputs after initialisation, valid at t0
+            if profile:
+                instance.time_calls(timers)
+        # which instances are due in each phase of the cycle of periods
+        cycle = math.lcm(record_every, *(instance.every for instance in instances))
+        due = [[i for i in instances if phase % i.every == 0] for phase in range(cycle)]
+        slow_due = [[i for i in phase_due if i.every > 1] for phase_due in due]
+        advance = self._gauss_seidel if self.algorithm == "gauss-seidel" else self._jacobi
+        record = recorder.record
 
-        def reader(instance: _Instance, first: int = 0, last: int | None = None):
-            """Read outputs ``first:last`` of ``output_order`` into ``out_values``."""
-            last = len(instance.output_order) if last is None else last
-            get_real, component = instance.fmu.get_real_function, instance.fmu.component_pointer
-            references = (ReferenceArray * (last - first)).from_buffer(
-                instance.out_references, first * ctypes.sizeof(ReferenceArray)
-            )
-            values = (RealArray * (last - first)).from_buffer(
-                instance.out_values, first * ctypes.sizeof(RealArray)
-            )
-            size = ctypes.c_size_t(last - first)
-            name = instance.spec.name
-
-            def read_outputs(t):
-                status = get_real(component, references, size, values)
-                if status > FMI2_WARNING:
-                    raise FmuError(name, "fmi2GetReal", status, t)
-
-            return read_outputs
-
-        def read_all(instance: _Instance):
-            return reader(instance)
-
-        # a fast instance reads its connected outputs after every step and the others only
-        # before a recording instant (the plant: 5 values instead of 11 at every step)
-        record_only_reads = [
-            reader(i, len(i.hot))
-            for i in instances
-            if i.n == 1 and len(i.hot) < len(i.output_order)
-        ]
-
-        def record(t):
-            for read in record_only_reads:
-                read(t)
-            row = row_counter[0]
-            values = records[row]
-            values[0] = t
-            for first, last, view in slices:
-                values[first:last] = view
-            row_counter[0] = row + 1
-            if not np.isfinite(values).all():
-                bad = [names[j] for j in np.flatnonzero(~np.isfinite(values))]
-                raise StopSimulation(
-                    StopInfo("nan", t, f"non-finite value in {', '.join(bad)} at t = {t:.6g} s")
-                )
-            for column, bound, limit in limit_columns:
-                if abs(values[column]) > bound:
-                    raise StopSimulation(
-                        StopInfo(
-                            "limit",
-                            t,
-                            f"{limit.reason} at t = {t:.3f} s (|{limit.column}| > {bound:.6g})",
-                        )
-                    )
-
-        # initial outputs (valid at start_time)
-        for instance in instances:
-            read_all(instance)(start_time)
-        schedule, publish_slow = self._schedule(
-            instances,
-            {
-                i.spec.name: (read_all(i) if i.n > 1 else reader(i, 0, len(i.hot)))
-                for i in instances
-            },
-            record,
-            timers if profile else None,
-        )
-        cycle = len(schedule)
         chunk = max(1, round(1.0 / h))  # report progress about once per simulated second
         stop: StopInfo | None = None
         steps_done = 0
-        interrupted = _deferred_interrupt()
+        interrupt = _InterruptFlag()
         started = wall_clock.perf_counter()
         try:
             for chunk_start in range(0, n_steps, chunk):
                 for k in range(chunk_start, min(chunk_start + chunk, n_steps)):
                     t = start_time + k * h
-                    for action in schedule[k % cycle]:
-                        action(t)
+                    phase = k % cycle
+                    for instance in slow_due[phase]:  # outputs of doStep(t - H, H) valid now
+                        instance.publish(t)
+                    if phase % record_every == 0:
+                        record(t)
+                    advance(due[phase], t)
                     steps_done = k + 1
-                if interrupted:
+                if interrupt.requested:
                     raise KeyboardInterrupt
                 if progress is not None:
                     progress(start_time + steps_done * h)
-            t_end = start_time + n_steps * h
-            if n_steps % self.record_every == 0:  # the last instant, as every other one
-                for action in publish_slow[n_steps % cycle]:
-                    action(t_end)
+            if n_steps % record_every == 0:  # the last instant, as every other one
+                t_end = start_time + n_steps * h
+                for instance in slow_due[n_steps % cycle]:
+                    instance.publish(t_end)
                 record(t_end)
         except StopSimulation as stopped:
             stop = stopped.info
@@ -400,20 +492,14 @@ class Master:
             t_stop = start_time + steps_done * h
             stop = StopInfo("interrupted", t_stop, f"interrupted (Ctrl-C) at t = {t_stop:.3f} s")
         finally:
-            interrupted.restore()
+            interrupt.restore()
         wall_time = wall_clock.perf_counter() - started
-        used = records[: row_counter[0]]
-        index = {name: j for j, name in enumerate(names)}
-        ordered = ["time"] + [  # each instance's outputs in their declared order
-            f"{i.spec.name}.{output}" for i in instances for output in i.outputs
-        ]
-        columns = {name: used[:, index[name]].copy() for name in ordered}
         profile_result = None
         if profile:
             profile_result = dict(timers)
             profile_result["master"] = wall_time - sum(timers.values())
         return MasterResult(
-            columns=columns,
+            columns=recorder.columns(instances),
             stop=stop,
             wall_time_s=wall_time,
             simulated_time_s=steps_done * h,
@@ -422,77 +508,34 @@ class Master:
             log=list(self._kept_log),
         )
 
+    @staticmethod
+    def _gauss_seidel(due: list[_Instance], t: float) -> None:
+        """Each due instance in order takes the latest outputs, steps, and (if fast)
+        publishes at once, for the instances after it in the same macro step."""
+        for instance in due:
+            instance.copy_inputs()
+            instance.set_and_step(t)
+            if instance.every == 1:
+                instance.publish(t)
+
+    @staticmethod
+    def _jacobi(due: list[_Instance], t: float) -> None:
+        """Every due instance takes the outputs at t and steps; then the fast ones publish."""
+        for instance in due:
+            instance.copy_inputs()
+            instance.set_and_step(t)
+        for instance in due:
+            if instance.every == 1:
+                instance.publish(t)
+
     def _last_error_text(self, instance_name: str) -> str:
         for message in reversed(self._kept_log):
             if message.instance == instance_name:
                 return message.text.strip().splitlines()[-1] if message.text.strip() else ""
         return ""
 
-    def _schedule(self, instances, publishers, record, timers):
-        """Actions for each phase of the cycle lcm(periods, recording interval).
 
-        Returns
-        -------
-        schedule : list of list of callable
-            Everything done in a macro step of that phase.
-        publish_slow : list of list of callable
-            Only the publishing of slow instances due in that phase.
-        """
-        cycle = math.lcm(self.record_every, *(instance.n for instance in instances))
-        steps = {instance.spec.name: self._step_actions(instance, timers) for instance in instances}
-        publish = dict(publishers)
-        if timers is not None:
-            publish = {name: _timed(action, timers, name) for name, action in publish.items()}
-        schedule, publish_slow = [], []
-        for phase in range(cycle):
-            due = [instance for instance in instances if phase % instance.n == 0]
-            publish_slow.append([publish[i.spec.name] for i in due if i.n > 1])
-            actions = list(publish_slow[-1])  # slow instances' outputs are valid from now
-            if phase % self.record_every == 0:
-                actions.append(record)
-            copy_and_step = [a for i in due for a in steps[i.spec.name]]
-            fast_reads = [publish[i.spec.name] for i in due if i.n == 1]
-            if self.algorithm == "gauss-seidel":
-                for instance in due:
-                    actions += steps[instance.spec.name]
-                    if instance.n == 1:
-                        actions.append(publish[instance.spec.name])
-            else:
-                actions += copy_and_step + fast_reads
-            schedule.append(actions)
-        return schedule, publish_slow
-
-    def _step_actions(self, instance: _Instance, timers):
-        """Closures that copy the instance's inputs, set them and step it."""
-        component = instance.fmu.component_pointer
-        set_real = instance.fmu.set_real_function
-        do_step = instance.fmu.do_step_function
-        in_references, in_values = instance.in_references, instance.in_values
-        n_inputs = len(instance.inputs)
-        size = ctypes.c_size_t(n_inputs)
-        plan = tuple(instance.copy_plan)
-        period = instance.n * self.step
-        name = instance.spec.name
-
-        def copy_inputs(t):
-            for target_index, source_values, source_index in plan:
-                in_values[target_index] = source_values[source_index]
-
-        def set_and_step(t):
-            if n_inputs:
-                status = set_real(component, in_references, size, in_values)
-                if status > FMI2_WARNING:
-                    raise FmuError(name, "fmi2SetReal", status, t)
-            status = do_step(component, t, period, 1)
-            if status > FMI2_WARNING:
-                raise FmuError(name, "fmi2DoStep", status, t)
-
-        if timers is not None:
-            set_and_step = _timed(set_and_step, timers, name)
-        return [copy_inputs, set_and_step] if plan else [set_and_step]
-
-
-class _deferred_interrupt(list):  # noqa: N801 - used like a flag
+class _InterruptFlag:
     """Turn SIGINT into a flag the loop checks between chunks of steps.
 
     A KeyboardInterrupt raised at an arbitrary bytecode would land inside an FMU's Python
@@ -502,12 +545,15 @@ class _deferred_interrupt(list):  # noqa: N801 - used like a flag
     """
 
     def __init__(self):
-        super().__init__()
+        self.requested = False
         self._previous = None
         try:
-            self._previous = signal.signal(signal.SIGINT, lambda signum, frame: self.append(1))
+            self._previous = signal.signal(signal.SIGINT, self._request)
         except ValueError:  # not the main thread
             pass
+
+    def _request(self, signum, frame) -> None:
+        self.requested = True
 
     def restore(self) -> None:
         if self._previous is not None:
@@ -515,23 +561,32 @@ class _deferred_interrupt(list):  # noqa: N801 - used like a flag
             self._previous = None
 
 
-def _timed(action, timers: dict[str, float], name: str):
+def timed(function: Callable, timers: dict[str, float], name: str) -> Callable:
+    """``function`` wrapped to add the wall time of each call to ``timers[name]``."""
     clock = wall_clock.perf_counter
 
-    def timed_action(t):
+    def timed_call(*args):
         began = clock()
         try:
-            action(t)
+            return function(*args)
         finally:
             timers[name] += clock() - began
 
-    return timed_action
+    return timed_call
+
+
+def whole_multiple(value: float, step: float) -> int | None:
+    """``value / step`` as an int if it is a whole number >= 1 (to 1e-6), else None."""
+    ratio = value / step
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, ratio):
+        return None
+    return n
 
 
 def _multiple(value: float, step: float, what: str) -> int:
     """``value / step`` as an int; ValueError unless it is a whole number >= 1."""
-    ratio = value / step
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, ratio):
+    n = whole_multiple(value, step)
+    if n is None:
         raise ValueError(f"{what} = {value!r} s is not a whole multiple of the step {step!r} s")
     return n

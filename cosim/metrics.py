@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 DEG = 180.0 / math.pi
-#: Length of the "last seconds" window used for regulation runs [s] (issues 2-4).
+#: Length of the "last seconds" window used for regulation runs [s].
 REGULATION_WINDOW = 5.0
 
 

@@ -11,12 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.registry import CONTROLLERS
-from cosim.build import build_all, default_fmu_dir
-from cosim.master import InstanceSpec, Limit, Master, MasterResult, StopInfo
-from cosim.metrics import compute_metrics, default_window_start
-from cosim.scenario import Scenario, load_scenario, parameter_table
-from cosim.system import CONNECTIONS, ORDER
+from pendulum3d.controllers.registry import CONTROLLERS
+from pendulum3d.cosim.build import build_all
+from pendulum3d.cosim.master import Master, StopInfo
+from pendulum3d.cosim.metrics import compute_metrics, default_window_start
+from pendulum3d.cosim.scenario import Scenario, load_scenario
+from pendulum3d.cosim.system import (
+    CONNECTIONS,
+    column_order,
+    fall_limits,
+    instances_in_order,
+)
 
 
 @dataclass
@@ -45,37 +50,6 @@ class RunResult:
     out_dir: Path | None
     profile: dict | None
     log: list
-
-
-def system_instances(scenario: Scenario, fmu_paths: dict[str, Path]) -> list[InstanceSpec]:
-    """The four instances in Gauss-Seidel order with the scenario's start values."""
-    instances = []
-    for name in ORDER:
-        component = scenario.components[name]
-        path = component.fmu or fmu_paths[component.model_identifier]
-        values = dict(component.start_values)
-        period = camera_period(component) if name == "camera" else None
-        instances.append(InstanceSpec(name, Path(path), values, period))
-    return instances
-
-
-def camera_period(component) -> float | None:
-    """The camera's communication period: its frame period, or the master step (None) when
-    its latency is not a whole number of frames (e.g. with 6.2's 1 ms transfer delay), so
-    that each measurement is published when it becomes visible; the values at the frame
-    instants are the same either way."""
-    values = dict(component.start_values)
-    if component.fmu is None:
-        table = parameter_table(component.model_identifier)
-        for name in ("period", "delay", "transfer_delay"):
-            if name in table:
-                values.setdefault(name, table[name].default)
-    period = values.get("period")
-    if period is None:
-        return None
-    latency = values.get("delay", 0.0) + values.get("transfer_delay", 0.0)
-    frames = latency / period
-    return period if abs(frames - round(frames)) < 1e-9 else None
 
 
 def run_scenario(
@@ -114,7 +88,11 @@ def run_scenario(
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(
-            scenario, controller=controller, stop_time=stop_time, algorithm=algorithm
+            scenario,
+            controller=controller,
+            stop_time=stop_time,
+            algorithm=algorithm,
+            fmu_dir=fmu_dir,
         )
     info = CONTROLLERS[scenario.controller_id]
     if info.problem != scenario.problem:
@@ -123,74 +101,92 @@ def run_scenario(
             f"controller but the reference is a {scenario.problem} problem",
             file=sys.stderr,
         )
-    ours = [c.model_identifier for c in scenario.components.values() if c.fmu is None]
-    fmu_paths = build_all(fmu_dir if fmu_dir is not None else default_fmu_dir(), only=ours)
-    limits = [
-        Limit(f"plant.{angle}", scenario.fall_limit, "the pendulum fell")
-        for angle in ("psi", "vartheta")
-    ]
     master = Master(
-        system_instances(scenario, fmu_paths),
+        instances_in_order(scenario.components, our_fmus(scenario, fmu_dir)),
         CONNECTIONS,
         step=scenario.step,
         algorithm=scenario.algorithm,
         output_interval=scenario.output_interval,
-        limits=limits,
+        limits=fall_limits(scenario.fall_limit),
     )
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
     result = master.run(scenario.stop_time, progress=callback, profile=profile)
-    result.columns = {  # plant, camera, controller, reference: the order of DESIGN.md
-        name: values
-        for group in ("time", "plant.", "camera.", "controller.", "reference.")
-        for name, values in result.columns.items()
-        if name == group or name.startswith(group)
-    }
-    metrics = run_metrics(scenario, result)
+    columns = column_order(result.columns)
+    metrics = run_metrics(
+        scenario, columns, result.stop, result.steps, result.wall_time_s, result.profile
+    )
     destination = None
     if write:
         destination = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
-        from cosim.results import write_run
+        from pendulum3d.cosim.results import write_run
 
         plotter = None
         if plot:
-            from cosim.plots import plot_runs
+            from pendulum3d.cosim.plots import plot_runs
 
             def plotter(folder):
-                plot_runs([(info.title, result.columns)], folder, title=scenario.name)
+                plot_runs([(info.title, columns)], folder, title=scenario.name)
 
-        write_run(destination, result.columns, metrics, scenario.document, plotter)
+        write_run(destination, columns, metrics, scenario.document, plotter)
     return RunResult(
-        scenario, result.columns, metrics, result.stop, destination, result.profile, result.log
+        scenario, columns, metrics, result.stop, destination, result.profile, result.log
     )
 
 
-def run_metrics(scenario: Scenario, result: MasterResult) -> dict:
-    """metrics.json of a run: the stop, the closed-loop metrics and the speed."""
+def our_fmus(scenario: Scenario, fmu_dir: Path | str | None = None) -> dict[str, Path]:
+    """Our FMUs the scenario uses, built into ``fmu_dir`` if missing or stale."""
+    ours = [c.model_identifier for c in scenario.components.values() if c.fmu is None]
+    return build_all(fmu_dir, only=ours)
+
+
+def run_metrics(
+    scenario: Scenario,
+    columns: dict[str, np.ndarray],
+    stop: StopInfo | None,
+    steps: int,
+    wall_time: float,
+    profile: dict[str, float] | None = None,
+) -> dict:
+    """metrics.json of a run: the stop, the closed-loop metrics and the speed.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    columns : dict
+        ``time`` and ``instance.variable`` -> 1-D array, as recorded.
+    stop : StopInfo or None
+        Why the run ended early.
+    steps : int
+        Macro steps taken.
+    wall_time : float
+        Wall time of the simulation loop [s].
+    profile : dict, optional
+        Seconds inside each instance's calls and in the master.
+    """
     window_start = scenario.window_start
     if window_start is None:
         window_start = default_window_start(scenario.stop_time, scenario.problem)
-    fell = result.stop is not None and result.stop.kind == "limit"
+    fell = stop is not None and stop.kind == "limit"
     plant = scenario.components["plant"].start_values
     theta, gamma = plant.get("theta", 0.0), plant.get("gamma", 0.0)
+    simulated = steps * scenario.step
     metrics = {
         "scenario": scenario.name,
         "controller": scenario.controller_id,
         "algorithm": scenario.algorithm,
         "fell": fell,
-        "fall_time_s": result.stop.time if fell else None,
-        "completed": result.stop is None,
-        "stop_reason": None if result.stop is None else result.stop.message,
-        "simulated_time_s": result.simulated_time_s,
-        "steps": result.steps,
-        **compute_metrics(result.columns, window_start, theta, gamma),
-        "wall_time_s": result.wall_time_s,
-        "realtime_factor": (
-            result.simulated_time_s / result.wall_time_s if result.wall_time_s > 0 else math.inf
-        ),
+        "fall_time_s": stop.time if fell else None,
+        "completed": stop is None,
+        "stop_reason": None if stop is None else stop.message,
+        "simulated_time_s": simulated,
+        "steps": steps,
+        **compute_metrics(columns, window_start, theta, gamma),
+        "wall_time_s": wall_time,
+        "realtime_factor": simulated / wall_time if wall_time > 0 else math.inf,
     }
-    if result.profile is not None:
+    if profile is not None:
         metrics["profile_us_per_step"] = {
-            name: 1e6 * seconds / max(result.steps, 1) for name, seconds in result.profile.items()
+            name: 1e6 * seconds / max(steps, 1) for name, seconds in profile.items()
         }
     return metrics
 

@@ -1,8 +1,9 @@
 """A scenario's system as an SSP 1.0 archive (``cosim export SCENARIO --ssp FILE``).
 
 The archive holds ``SystemStructure.ssd`` and the FMUs under ``resources/``.  The SSD
-describes the same system :func:`cosim.run.run_scenario` simulates: the four instances of
-:data:`cosim.run.ORDER` with the connections of :data:`cosim.run.CONNECTIONS`, and as
+describes the same system :func:`pendulum3d.cosim.run.run_scenario` simulates: the four
+instances of :data:`pendulum3d.cosim.system.ORDER` with the connections of
+:data:`pendulum3d.cosim.system.CONNECTIONS`, and as
 ParameterBindings (inline ParameterValues) every start value the scenario sets, seed and
 designed gains included.  The default experiment carries start and stop time and, in the
 OSP annotation that OSP libcosim reads, the fixed master step; the camera's period is its
@@ -16,7 +17,6 @@ with ``cosim run --algorithm jacobi``, not with the default Gauss-Seidel order.
 from __future__ import annotations
 
 import json
-import math
 import os
 import subprocess
 import sys
@@ -28,10 +28,11 @@ from xml.etree.ElementTree import Element, SubElement, register_namespace, tostr
 
 import fmpy
 
-from cosim.build import build_all, default_fmu_dir
-from cosim.run import CONNECTIONS, system_instances
-from cosim.scenario import Scenario, load_scenario
-from cosim.slave import UNITS
+from pendulum3d.cosim.fmi import NANOSECONDS
+from pendulum3d.cosim.run import our_fmus
+from pendulum3d.cosim.scenario import Scenario, load_scenario
+from pendulum3d.cosim.system import CONNECTIONS, instances_in_order
+from pendulum3d.fmus.glue import UNITS
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -41,7 +42,6 @@ OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 PREFIXES = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP}
 SSD_FILE = "SystemStructure.ssd"
 FMU_MIME_TYPE = "application/x-fmu-sharedlibrary"
-NANOSECONDS = 1_000_000_000  # libcosim's time unit
 #: Default columns of :func:`run_ssp_in_libcosim`: the plant's trajectory.
 PLANT_COLUMNS = ("plant.x", "plant.y", "plant.psi", "plant.vartheta")
 
@@ -64,7 +64,7 @@ def system_structure(scenario: Scenario, fmu_paths: dict[str, Path]) -> tuple[by
     ----------
     scenario : Scenario
     fmu_paths : dict
-        Model identifier -> built FMU (as :func:`cosim.build.build_all` returns).
+        Model identifier -> built FMU (as :func:`pendulum3d.cosim.build.build_all` returns).
 
     Returns
     -------
@@ -73,7 +73,7 @@ def system_structure(scenario: Scenario, fmu_paths: dict[str, Path]) -> tuple[by
     resources : dict
         Archive name (``resources/<file>.fmu``) -> FMU path on disk.
     """
-    instances = system_instances(scenario, fmu_paths)
+    instances = instances_in_order(scenario.components, fmu_paths)
     used: dict[str, set[str]] = {spec.name: set() for spec in instances}
     for connection in CONNECTIONS:
         source, source_variable, target, target_variable = connection.split()
@@ -217,14 +217,14 @@ def export_ssp(
 
     Raises
     ------
-    cosim.scenario.ScenarioError
+    pendulum3d.cosim.scenario.ScenarioError
         On a bad scenario.
     """
     if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario, controller=controller, stop_time=stop_time)
-    ours = [c.model_identifier for c in scenario.components.values() if c.fmu is None]
-    fmu_paths = build_all(fmu_dir if fmu_dir is not None else default_fmu_dir(), only=ours)
-    ssd, resources = system_structure(scenario, fmu_paths)
+        scenario = load_scenario(
+            scenario, controller=controller, stop_time=stop_time, fmu_dir=fmu_dir
+        )
+    ssd, resources = system_structure(scenario, our_fmus(scenario, fmu_dir))
     ssp_path = Path(ssp_path)
     ssp_path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(prefix=f".{ssp_path.name}.", dir=ssp_path.parent)
@@ -251,7 +251,7 @@ def run_ssp_in_libcosim(
     """Simulate an SSP archive with OSP libcosim (``CosimExecution.from_ssp_file``).
 
     Run this in a process of its own (:func:`run_ssp_in_subprocess`) when pythonfmu FMUs of
-    the same names are loaded in the calling process (DESIGN.md section 7).
+    the same names are loaded in the calling process (they would share its modules).
 
     Parameters
     ----------
@@ -316,7 +316,8 @@ def run_ssp_in_subprocess(
     command = [
         sys.executable,
         "-m",
-        "cosim.ssp",
+        "pendulum3d.cosim.commands.isolated",
+        "libcosim",
         str(Path(ssp_path).resolve()),
         _number(stop_time),
         _number(output_interval),
@@ -331,20 +332,3 @@ def run_ssp_in_subprocess(
         raise RuntimeError(f"libcosim run failed (exit {done.returncode}): {tail}")
     answer = json.loads(lines[-1])
     return answer["columns"], answer["wall_time_s"]
-
-
-def _main(argv: list[str]) -> int:
-    ssp_path, stop_time, output_interval, *columns = argv
-    recorded, wall_time = run_ssp_in_libcosim(
-        ssp_path, float(stop_time), float(output_interval), tuple(columns) or PLANT_COLUMNS
-    )
-    if not all(math.isfinite(v) for values in recorded.values() for v in values):
-        print("non-finite values in the libcosim run", file=sys.stderr)
-    sys.stdout.write("\n" + json.dumps({"columns": recorded, "wall_time_s": wall_time}) + "\n")
-    return 0
-
-
-if __name__ == "__main__":  # the subprocess of a check or an SSP run
-    from cosim.fmi import exit_skipping_teardown
-
-    exit_skipping_teardown(_main(sys.argv[1:]))

@@ -1,9 +1,23 @@
-"""The closed loop of DESIGN.md section 2: four instances and their connections."""
+"""The closed loop of the thesis, defined once: instances, FMUs, order, connections, limits.
+
+Four instances: the plant (Pendulum3D.fmu), the camera that measures it, the reference
+path and one of the controllers, which closes the loop on the camera's angles and the
+cart's stepper-motor position.  Everything that says what the loop *is* lives here and is
+used by the scenario loader, ``cosim run``, the direct-call baseline, the SSP export, the
+checks and the build.
+"""
 
 from __future__ import annotations
 
-from cosim.master import Connection
+from pathlib import Path
 
+from pendulum3d.cosim.master import Connection, InstanceSpec, Limit
+from pendulum3d.plant.model import STATE_NAMES
+
+#: Scenario sections, one per instance, in the order results list their columns.
+INSTANCES = ("plant", "camera", "controller", "reference")
+#: Model identifier of our FMU for each instance; the controller's comes from its id.
+DEFAULT_FMUS = {"plant": "Pendulum3D", "camera": "Camera", "reference": "Reference"}
 #: Gauss-Seidel order: the camera samples the plant at t before the plant steps, the
 #: controller acts on the measurements at t, the plant integrates [t, t + h] with the new
 #: voltages, the reference moves to t + h last so the controller sees r(t).
@@ -28,6 +42,18 @@ CONNECTIONS = tuple(
     )
 )
 
+#: Physical values the camera shares with the plant (the table it sees, its own
+#: inclinations, the rod length for the angles): instance -> (source instance, names).
+#: Copied into the camera's start values unless the scenario sets them on the camera.
+SHARED_PARAMETERS = {"camera": ("plant", ("alpha", "beta", "theta", "gamma", "l"))}
+
+#: The plant's states (scenario ``plant.initial``, FMU parameters ``<state>_0``).
+PLANT_STATES = STATE_NAMES
+#: The angles whose magnitude beyond the fall limit ends a run: the pendulum fell.
+FALL_ANGLES = ("plant.psi", "plant.vartheta")
+#: Default fall limit [deg] (scenario ``fall_limit_deg``).
+DEFAULT_FALL_LIMIT_DEG = 30.0
+
 
 def interface_of(instance: str) -> dict[str, str]:
     """Variables the loop connects on ``instance``: name -> causality (input/output)."""
@@ -39,3 +65,74 @@ def interface_of(instance: str) -> dict[str, str]:
         if target_instance == instance:
             needed[target_variable] = "input"
     return needed
+
+
+def share_parameters(start_values: dict[str, dict], foreign: set[str]) -> None:
+    """Copy :data:`SHARED_PARAMETERS` between instances' start values, in place.
+
+    Parameters
+    ----------
+    start_values : dict
+        Instance -> parameter name -> value, as the scenario set them.
+    foreign : set of str
+        Instances whose FMU comes from elsewhere: they get nothing copied.
+    """
+    for target, (source, names) in SHARED_PARAMETERS.items():
+        if target in foreign:
+            continue
+        for name in names:
+            value = start_values[source].get(name)
+            if value is not None and name not in start_values[target]:
+                start_values[target][name] = value
+
+
+def fall_limits(fall_limit: float) -> list[Limit]:
+    """The limits that end a run when the pendulum fell (``fall_limit`` [rad])."""
+    return [Limit(angle, fall_limit, "the pendulum fell") for angle in FALL_ANGLES]
+
+
+def camera_period(values: dict) -> float | None:
+    """The camera's communication period from its parameter ``values`` (defaults included).
+
+    Its frame period, or the master step (None) when its latency is not a whole number of
+    frames (e.g. with 6.2's 1 ms transfer delay), so that each measurement is published
+    when it becomes visible; the values at the frame instants are the same either way.
+    """
+    period = values.get("period")
+    if period is None:
+        return None
+    latency = values.get("delay", 0.0) + values.get("transfer_delay", 0.0)
+    frames = latency / period
+    return period if abs(frames - round(frames)) < 1e-9 else None
+
+
+def instances_in_order(components: dict, fmu_paths: dict[str, Path]) -> list[InstanceSpec]:
+    """The loop's instances in Gauss-Seidel order, ready for the master.
+
+    Parameters
+    ----------
+    components : dict
+        Instance name -> :class:`pendulum3d.cosim.scenario.Component`.
+    fmu_paths : dict
+        Model identifier -> built FMU of ours (components with ``fmu`` bring their own).
+    """
+    return [
+        InstanceSpec(
+            name,
+            Path(components[name].fmu or fmu_paths[components[name].model_identifier]),
+            dict(components[name].start_values),
+            components[name].period,
+        )
+        for name in ORDER
+    ]
+
+
+def column_order(columns: dict) -> dict:
+    """``columns`` (``time`` and ``instance.variable``) grouped by instance, as in
+    :data:`INSTANCES`."""
+    return {
+        name: values
+        for group in ("time", *(f"{instance}." for instance in INSTANCES))
+        for name, values in columns.items()
+        if name == group or name.startswith(group)
+    }

@@ -1,6 +1,6 @@
 """The nonlinear 3D inverted pendulum with motor/cart models (thesis 3.2.2 and 3.3)."""
 
-from plant.model import (
+from pendulum3d.plant.model import (
     STATE_NAMES,
     PendulumModel,
     PendulumParameters,

@@ -23,6 +23,9 @@ import numpy as np
 
 #: State order of the plant, the same as (4.42).
 STATE_NAMES = ("psi", "psi_dot", "x", "x_dot", "vartheta", "vartheta_dot", "y", "y_dot")
+#: Largest table or camera inclination alpha, beta, theta, gamma [rad] (about 11.5 deg):
+#: the small-inclination regime the thesis considers (3.2.2).
+MAX_INCLINATION = 0.2
 
 Accelerations = Callable[
     [float, float, float, float, float, float, float, float], tuple[float, float, float, float]

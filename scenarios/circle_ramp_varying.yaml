@@ -1,6 +1,6 @@
 # Tracking problem of thesis 4.2.2.5, varying angular velocity:
 # omega(t) = 0.01 (t - 30) + 0.5 rad/s on the circle (the conclusion's 0.1 t + 0.5 is a
-# misprint, DESIGN.md section 8); the phase is the integral of omega.
+# misprint, docs/thesis-reproduction.md); the phase is the integral of omega.
 name: circle_ramp_varying
 description: Table 4.1 ramp, then the circle with omega = 0.01 (t - 30) + 0.5 rad/s (4.2.2.5)
 stop_time: 120.0

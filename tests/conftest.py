@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build import FmuSpec, build_spec, default_fmu_dir
-from cosim.fmi import exit_skipping_teardown
+from pendulum3d.cosim.build import build_source, default_fmu_dir
+from pendulum3d.cosim.fmi import exit_skipping_teardown
+from pendulum3d.fmus.catalogue import FmuSource
 
 TESTS = Path(__file__).resolve().parent
 SCENARIOS = TESTS.parent / "scenarios"
@@ -24,10 +25,10 @@ def test_fmus(tmp_path_factory) -> dict[str, Path]:
     """The master's small test system (tests/fmus): a ramp source and a sample-and-hold."""
     out = tmp_path_factory.mktemp("test-fmus")
     specs = [
-        FmuSpec("RampSource", str(TESTS / "fmus" / "ramp_source_fmu.py"), None),
-        FmuSpec("SampleHold", str(TESTS / "fmus" / "sample_hold_fmu.py"), None),
+        FmuSource("RampSource", str(TESTS / "fmus" / "ramp_source_fmu.py"), ()),
+        FmuSource("SampleHold", str(TESTS / "fmus" / "sample_hold_fmu.py"), ()),
     ]
-    return {spec.model_identifier: build_spec(spec, out, force=True)[0] for spec in specs}
+    return {spec.model_identifier: build_source(spec, out, force=True)[0] for spec in specs}
 
 
 _EXIT_STATUS = [0]

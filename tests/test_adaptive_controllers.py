@@ -11,7 +11,7 @@ import scipy.linalg
 import scipy.signal
 import yaml
 
-from controllers.feedback_linearization import (
+from pendulum3d.controllers.feedback_linearization import (
     FeedbackLinearizationMracLaw,
     LinearizedAxis,
     OutputTrackingMrac,
@@ -24,16 +24,16 @@ from controllers.feedback_linearization import (
     state_dependent_matrices,
     transformation_matrix,
 )
-from controllers.linear_model import NominalPlant
-from controllers.mrac import (
+from pendulum3d.controllers.linear_model import NominalPlant
+from pendulum3d.controllers.mrac import (
     MracAxis,
     canonical_transformation,
     design_mrac,
     design_mrac_tracking,
     lyapunov_matrix,
 )
-from controllers.pid import PidAxis, compensator_matrices, design_pid
-from cosim.run import run_scenario
+from pendulum3d.controllers.pid import PidAxis, compensator_matrices, design_pid
+from pendulum3d.cosim.run import run_scenario
 from tests.conftest import SCENARIOS
 
 PLANT = NominalPlant()
@@ -108,7 +108,7 @@ def test_v_gain_is_the_lqr_of_the_stated_weights_not_the_printed_4_61():
     Q, R = np.diag([10.0, 1.0, 10.0, 1.0]), 1.0
     S = scipy.linalg.solve_continuous_are(A, B, Q, R)
     np.testing.assert_allclose(K_v, B.T @ S / R, rtol=1e-8)
-    # DESIGN.md section 8: the printed gain does not follow from these weights.
+    # docs/thesis-reproduction.md: the printed gain does not follow from these weights.
     assert relative_difference(K_v, K_V_PRINTED).max() > 0.5
     gains = design_feedback_linearization()
     np.testing.assert_array_equal(gains["K_v_x"], gains["K_v_y"])
@@ -192,7 +192,7 @@ def test_initial_mrac_gains_against_4_72_and_4_76():
     gains = design_mrac()
     # y axis (4.76): reproduces within 1.2 % per entry.
     assert relative_difference(gains["K_vartheta_y"], K_VARTHETA_Y_PRINTED).max() < 0.012
-    # x axis (4.72): only the first entry, sqrt(5000 / 0.0038), follows (DESIGN.md 8).
+    # x axis (4.72): only the first entry, sqrt(5000 / 0.0038), follows.
     assert gains["K_psi_x"][0, 0] == pytest.approx(math.sqrt(5000 / 0.0038))
     assert relative_difference(gains["K_psi_x"], K_PSI_X_PRINTED)[0, 0] < 1e-4
     assert relative_difference(gains["K_psi_x"], K_PSI_X_PRINTED)[0, 1] > 0.05
@@ -238,7 +238,7 @@ def test_output_tracking_reference_model_has_unit_dc_gain():
     x_m = []
     for _ in range(2000):
         mrac.step(r, 0.0, h)
-        x_m.append(mrac.x_m)
+        x_m.append(mrac.model.x_m)
     system = scipy.signal.StateSpace(A_m, B_m, [[1.0, 0.0]], [[0.0]])
     t = h * np.arange(2001)
     _, expected, _ = scipy.signal.lsim(system, np.full(2001, r), t, interp=False)
@@ -249,7 +249,7 @@ def test_output_tracking_reference_model_has_unit_dc_gain():
 def test_output_tracking_gains_follow_4_102():
     T_bar, T = (2.0, 3.0, 5.0, 7.0), (11.0, 13.0, 17.0, 19.0)
     mrac = OutputTrackingMrac(20.0, T_bar, T)
-    mrac.x_m, mrac.x_m_dot, mrac.K_I = 0.01, 0.2, [1.0, 2.0, 3.0, 4.0]
+    mrac.model.x_m, mrac.model.x_m_dot, mrac.K_I = 0.01, 0.2, [1.0, 2.0, 3.0, 4.0]
     r, output, h = 0.03, 0.004, 0.001
     e = 0.01 - output
     w = np.array([0.01, 0.2, r, e])

@@ -19,7 +19,8 @@ import fmpy
 import pytest
 import pythonfmu
 
-from cosim.build import LINUX_BINARY, PYGLOBAL_LIBRARY, build_fmu, patchelf_executable
+from pendulum3d.cosim.build import build_fmu
+from pendulum3d.cosim.native import LINUX_BINARY, PYGLOBAL_LIBRARY, patchelf_executable
 
 HOST_SOURCE = Path(__file__).resolve().parent / "c_host" / "fmu_host.c"
 STEP = 0.001
@@ -132,7 +133,10 @@ def test_c_host_steps_the_fmu_and_reads_what_fmpy_reads(
 
 
 def test_the_unpatched_pythonfmu_binary_does_not_load(host, tmp_path, fmu_dir):
-    """What the build's libpython NEEDED entry fixes (PythonFMU issues #192 and #202)."""
+    """What the build's libpython NEEDED entry fixes.
+
+    Upstream: https://github.com/NTNU-IHB/PythonFMU/issues/192 and /202.
+    """
     fmu = build_fmu("Reference", fmu_dir)
     description = _extract(fmu, tmp_path)
     original = Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64"

@@ -8,12 +8,12 @@ import cv2
 import numpy as np
 import pytest
 
-from camera.calibration import pattern_coordinates
-from camera.config import CameraParameters, build_camera
-from camera.fit import fit_inverse_mapping
-from camera.geometry import CameraGeometry, InverseMapping, angles_from_positions
-from camera.model import CameraModel
-from camera.vision import ImageSensor
+from pendulum3d.camera.calibration import pattern_coordinates
+from pendulum3d.camera.config import CameraParameters, build_camera
+from pendulum3d.camera.fit import fit_inverse_mapping
+from pendulum3d.camera.geometry import CameraGeometry, InverseMapping, angles_from_positions
+from pendulum3d.camera.model import CameraModel
+from pendulum3d.camera.vision import ImageSensor
 
 L = 0.5
 DEG = math.pi / 180.0
@@ -179,7 +179,7 @@ def test_translation_5_6_makes_angles_relative_to_gravity():
     assert vartheta == pytest.approx(-0.8 * DEG, abs=0.05 * DEG)
 
 
-# -- timing (issue 2) ------------------------------------------------------------------
+# -- timing ------------------------------------------------------------------
 def step_scene(t: float):
     """The ball jumps from upright to psi' = 2 deg at 30.5 ms (cart at rest)."""
     return (*ball(2.0 * DEG if t >= 0.0305 else 0.0, 0.0), 0.0, 0.0)

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from cosim.cli import main
+from pendulum3d.cosim.cli import main
 from tests.conftest import SCENARIOS
 
 

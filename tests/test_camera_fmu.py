@@ -13,8 +13,8 @@ import pytest
 from fmpy.model_description import read_model_description
 from fmpy.validation import validate_fmu
 
-from camera.config import CameraParameters, build_camera
-from cosim.build import build_spec, fmu_specs
+from pendulum3d.camera.config import CameraParameters, build_camera
+from pendulum3d.cosim.build import build_fmu
 
 DEG = math.pi / 180.0
 L = 0.5
@@ -23,7 +23,7 @@ L = 0.5
 @pytest.fixture(scope="module")
 def camera_fmu(tmp_path_factory):
     out = tmp_path_factory.mktemp("camera-fmu")
-    return build_spec(fmu_specs()["Camera"], out, force=True)[0]
+    return build_fmu("Camera", out, force=True)
 
 
 def _inputs(stop: float, psi_of_t, x_of_t=lambda t: 0.0) -> np.ndarray:
@@ -127,12 +127,15 @@ import numpy as np
 inputs = np.array(rows, dtype=[(name, float) for name in names])
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.096, step_size=0.008, input=inputs)
 print(result["psi"][-1], result["u"][-1])
-print(sys.modules["camera.model"].__file__)  # imported by the FMU, not by this script
+print(sys.modules["pendulum3d.camera.model"].__file__)  # imported by the FMU, not by this script
 """
 
 
 def test_fmu_runs_its_bundled_camera_in_a_fresh_process(camera_fmu, tmp_path):
-    """Only in a fresh process does the FMU run the copy it carries (DESIGN.md section 7)."""
+    """Only in a fresh process does the FMU run the copy it carries.
+
+    All pythonfmu FMUs of a process share one interpreter.
+    """
     completed = subprocess.run(
         [sys.executable, "-c", FRESH_PROCESS_RUN, str(camera_fmu)],
         capture_output=True,

@@ -1,4 +1,4 @@
-"""Closed loop through the FMUs with the camera: scenarios/tilted.yaml (issue 4 item 4)."""
+"""Closed loop through the FMUs with the camera: scenarios/tilted.yaml."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from cosim.run import run_scenario
-from cosim.scenario import load_scenario
+from pendulum3d.cosim.run import run_scenario
+from pendulum3d.cosim.scenario import load_scenario
 from tests.conftest import SCENARIOS
 
 DEG = math.pi / 180.0

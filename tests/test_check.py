@@ -12,9 +12,11 @@ import fmpy
 import numpy as np
 import pytest
 
-from cosim.build import LINUX_BINARY, build_all, fmu_specs
-from cosim.check import CHECKS, check_fmu, reference_files, simulate_reference
-from cosim.cli import main
+from pendulum3d.cosim.build import build_all
+from pendulum3d.cosim.check import CHECKS, check_fmu, reference_files, simulate_reference
+from pendulum3d.cosim.cli import main
+from pendulum3d.cosim.native import LINUX_BINARY
+from pendulum3d.fmus.catalogue import FMUS
 
 pytest.importorskip("libcosimpy")
 pytest.importorskip("fmu_manipulation_toolbox")
@@ -43,7 +45,7 @@ def shipped(fmu_dir) -> dict[str, Path]:
 
 
 def test_check_passes_on_every_fmu_we_ship(shipped, capsys):
-    assert set(shipped) == set(fmu_specs())  # plant, camera, reference, eight controllers
+    assert set(shipped) == set(FMUS)  # plant, camera, reference, eight controllers
     assert main(["check"]) == 0
     table = capsys.readouterr().out
     for identifier in shipped:
@@ -118,7 +120,7 @@ def test_every_fmu_ships_a_readme_listing_its_variables(shipped):
 
 
 def test_every_fmu_reproduces_its_shipped_reference_result(shipped):
-    """docs/fmus/<id>/<id>_ref.csv: what a user's import of the FMU must reproduce."""
+    """fmus/<id>/<id>_ref.csv: what a user's import of the FMU must reproduce."""
     for identifier, fmu in shipped.items():
         setup_file, result_file = reference_files(identifier)
         with open(result_file, newline="") as file:

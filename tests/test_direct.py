@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.direct import COLUMNS, run_direct
-from cosim.run import run_scenario
-from cosim.scenario import load_scenario
+from pendulum3d.cosim.direct import COLUMNS, run_direct
+from pendulum3d.cosim.run import run_scenario
+from pendulum3d.cosim.scenario import load_scenario
 
 from .conftest import SCENARIOS
 

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 import yaml
 
-import cosim.master
-from cosim.cli import main
-from cosim.master import Connection, InstanceSpec, Master
-from cosim.results import MARKER
-from cosim.scenario import ScenarioError, load_scenario
+from pendulum3d.cosim import master as master_module
+from pendulum3d.cosim.cli import main
+from pendulum3d.cosim.master import Connection, InstanceSpec, Master
+from pendulum3d.cosim.results import MARKER
+from pendulum3d.cosim.scenario import ScenarioError, load_scenario
 
 from .conftest import SCENARIOS
 
@@ -64,7 +64,7 @@ def test_slave_that_raises_stops_with_its_message(test_fmus):
 
 def test_discard_is_a_failure(test_fmus, monkeypatch):
     """fmi2Discard (which pythonfmu cannot return) ends the run like fmi2Error."""
-    original = cosim.master.FmuInstance
+    original = master_module.FmuInstance
 
     class Discarding(original):
         def __init__(self, *args, **kwargs):
@@ -75,7 +75,7 @@ def test_discard_is_a_failure(test_fmus, monkeypatch):
                     2 if t >= 0.0075 else real(c, t, h, flag)
                 )
 
-    monkeypatch.setattr(cosim.master, "FmuInstance", Discarding)
+    monkeypatch.setattr(master_module, "FmuInstance", Discarding)
     result = _hold_system(test_fmus).run(0.02)
     assert result.stop.kind == "fmu_error"
     assert "fmi2DoStep returned fmi2Discard at t = 0.008" in result.stop.message
@@ -103,7 +103,16 @@ def test_ctrl_c_keeps_results_and_exits_130(tmp_path):
     path = _write(tmp_path, _regulation(stop_time=1200.0))  # about 25 s of wall time
     out = tmp_path / "out"
     process = subprocess.Popen(
-        [sys.executable, "-m", "cosim", "run", str(path), "--out", str(out), "--no-plot"],
+        [
+            sys.executable,
+            "-m",
+            "pendulum3d.cosim",
+            "run",
+            str(path),
+            "--out",
+            str(out),
+            "--no-plot",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -173,7 +182,7 @@ def test_bad_fmu_archives_are_rejected_before_extraction(tmp_path, members, allo
 
 
 def test_fmu_without_the_controller_interface_is_rejected(tmp_path, fmu_dir):
-    from cosim.build import build_fmu
+    from pendulum3d.cosim.build import build_fmu
 
     reference = build_fmu("Reference", fmu_dir)
     foreign = shutil.copy(reference, tmp_path / "NotAController.fmu")
@@ -182,8 +191,8 @@ def test_fmu_without_the_controller_interface_is_rejected(tmp_path, fmu_dir):
 
 
 def test_foreign_fmu_with_our_interface_runs(tmp_path, fmu_dir):
-    from cosim.build import build_fmu
-    from cosim.run import run_scenario
+    from pendulum3d.cosim.build import build_fmu
+    from pendulum3d.cosim.run import run_scenario
 
     ours = build_fmu("StateFeedback", fmu_dir)
     foreign = shutil.copy(ours, tmp_path / "Copied.fmu")
@@ -200,7 +209,7 @@ def test_regulator_on_a_circle_warns(capsys):
     document = yaml.safe_load((SCENARIOS / "circle_ramp.yaml").read_text())
     document.update(stop_time=0.2)
     document["camera"]["mode"] = "geometric"
-    from cosim.run import run_scenario
+    from pendulum3d.cosim.run import run_scenario
 
     run_scenario(document, controller="state_feedback", write=False)
     assert "'state_feedback' is a regulation controller but the reference is a tracking" in (

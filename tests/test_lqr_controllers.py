@@ -9,28 +9,28 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from controllers.estimator import (
+from pendulum3d.controllers.estimator import (
     AxisEstimator,
     axis_estimators,
     axis_gain,
     design_estimator,
     rk4_transition,
 )
-from controllers.linear_model import axis_matrices, plant_matrices
-from controllers.robust_tracking import (
+from pendulum3d.controllers.linear_model import axis_matrices, plant_matrices
+from pendulum3d.controllers.robust_tracking import (
     RobustTrackingLaw,
     augmented_matrices,
     design_robust_tracking,
 )
-from controllers.state_feedback import (
+from pendulum3d.controllers.state_feedback import (
     R_DIAG_STATED,
     StateFeedbackLaw,
     design_state_feedback,
     design_state_feedback_tracking,
     lqr_gain,
 )
-from cosim.run import run_scenario
-from plant.model import PendulumModel, PendulumParameters
+from pendulum3d.cosim.run import run_scenario
+from pendulum3d.plant.model import PendulumModel, PendulumParameters
 from tests.conftest import SCENARIOS
 
 #: (4.47) as printed: K = -[...].
@@ -81,7 +81,7 @@ def test_state_feedback_gain_reproduces_printed_4_47():
 
 def test_stated_R_cannot_give_the_printed_x_position_gain():
     # LQR position gain is sqrt(q / r): the stated R = 0.0038 gives 512.99 on both axes,
-    # the printed 500.00 on x needs R = 0.004 (DESIGN.md section 8).
+    # the printed 500.00 on x needs R = 0.004 (docs/thesis-reproduction.md).
     K = lqr_gain(R_diag=R_DIAG_STATED)
     assert K[0, 2] == pytest.approx(-math.sqrt(1000 / 0.0038), rel=1e-9)
     assert K[1, 6] == pytest.approx(K_PRINTED[1, 6], rel=1e-4)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.master import Connection, InstanceSpec, Limit, Master
+from pendulum3d.cosim.master import Connection, InstanceSpec, Limit, Master
 
 STEP = 0.001
 

@@ -14,8 +14,8 @@ import pytest
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from controllers.linear_model import plant_matrices
-from plant.model import (
+from pendulum3d.controllers.linear_model import plant_matrices
+from pendulum3d.plant.model import (
     STATE_NAMES,
     PendulumModel,
     PendulumParameters,
@@ -256,7 +256,7 @@ def test_bad_parameters_and_state_are_rejected():
 
 @pytest.fixture(scope="module")
 def pendulum_fmu(tmp_path_factory):
-    from cosim.build import build_fmu
+    from pendulum3d.cosim.build import build_fmu
 
     return str(build_fmu("Pendulum3D", tmp_path_factory.mktemp("fmu")))
 
@@ -299,12 +299,15 @@ import fmpy
 start = {"psi_0": 0.03}
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.5, step_size=0.001, start_values=start)
 print(result["psi"][-1], result["ball_Z"][-1])
-print(sys.modules["plant.model"].__file__)  # imported by the FMU, not by this script
+print(sys.modules["pendulum3d.plant.model"].__file__)  # imported by the FMU, not by this script
 """
 
 
 def test_fmu_runs_its_bundled_model_in_a_fresh_process(pendulum_fmu, tmp_path):
-    """Only in a fresh process does the FMU run the copy it carries (DESIGN.md section 7)."""
+    """Only in a fresh process does the FMU run the copy it carries.
+
+    All pythonfmu FMUs of a process share one interpreter.
+    """
     completed = subprocess.run(
         [sys.executable, "-c", FRESH_PROCESS_RUN, pendulum_fmu],
         capture_output=True,

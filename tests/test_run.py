@@ -1,4 +1,4 @@
-"""`cosim run` end to end: the result files of DESIGN.md section 6."""
+"""`cosim run` end to end: the result files of docs/architecture.md."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 import yaml
 from scipy.io import loadmat
 
-from cosim.cli import main
-from cosim.run import run_scenario
+from pendulum3d.cosim.cli import main
+from pendulum3d.cosim.run import run_scenario
 
 from .conftest import SCENARIOS
 

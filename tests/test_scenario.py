@@ -7,8 +7,8 @@ import math
 import pytest
 import yaml
 
-from cosim.cli import main
-from cosim.scenario import ScenarioError, load_scenario
+from pendulum3d.cosim.cli import main
+from pendulum3d.cosim.scenario import ScenarioError, load_scenario
 
 from .conftest import SCENARIOS
 

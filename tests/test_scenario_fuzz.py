@@ -12,7 +12,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cosim.scenario import ScenarioError, load_scenario
+from pendulum3d.cosim.scenario import ScenarioError, load_scenario
 
 from .conftest import SCENARIOS
 

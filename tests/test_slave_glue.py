@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.slave import ModelSlave, Variable, matrix_parameter
+from pendulum3d.fmus.glue import ModelSlave, Variable, matrix_parameter
 
 
 class Glued(ModelSlave):

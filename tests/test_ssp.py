@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 from fmpy.ssp.ssd import read_ssd
 
-from cosim.cli import main
-from cosim.run import CONNECTIONS, ORDER, run_scenario
-from cosim.scenario import read_document
-from cosim.ssp import SSD_FILE, export_ssp, run_ssp_in_subprocess
+from pendulum3d.cosim.cli import main
+from pendulum3d.cosim.run import run_scenario
+from pendulum3d.cosim.scenario import read_document
+from pendulum3d.cosim.ssp import SSD_FILE, export_ssp, run_ssp_in_subprocess
+from pendulum3d.cosim.system import CONNECTIONS, ORDER
 
 from .conftest import SCENARIOS
 
@@ -25,7 +26,7 @@ SSD_NAMESPACE = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
-STOP_TIME = 20.0  # the agreement window
+STOP_TIME = 20.0  # the agreement window of docs/interop.md
 
 
 @pytest.fixture(scope="module")

@@ -1,10 +1,10 @@
-"""``cosim bench``: the issue 6 benchmark, as ``python -m benchmarks``."""
+"""``cosim bench``: the master against OSP libcosim and a direct-call baseline."""
 
 from __future__ import annotations
 
 
 def add_parser(subparsers) -> None:
-    from benchmarks.cosim_bench import add_arguments
+    from pendulum3d.cosim.bench import add_arguments
 
     parser = subparsers.add_parser(
         "bench",
@@ -21,6 +21,6 @@ def add_parser(subparsers) -> None:
 
 
 def main(args) -> int:
-    from benchmarks.cosim_bench import run_from_arguments
+    from pendulum3d.cosim.bench import run_from_arguments
 
     return run_from_arguments(args)

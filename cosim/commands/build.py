@@ -20,7 +20,7 @@ def add_parser(subparsers) -> None:
 
 
 def main(args) -> int:
-    from cosim.build import build_all
+    from pendulum3d.cosim.build import build_all
 
     def report(identifier: str, path: Path, rebuilt: bool) -> None:
         print(f"{'built  ' if rebuilt else 'current'} {path}")

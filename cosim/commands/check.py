@@ -5,9 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from cosim.cli import EXIT_BAD_INPUT
-
-EXIT_CHECK_FAILED = 1
+from pendulum3d.cosim.commands import EXIT_BAD_INPUT, EXIT_FAILED
 
 
 def add_parser(subparsers) -> None:
@@ -29,13 +27,33 @@ def add_parser(subparsers) -> None:
         metavar="CHECK",
         help="run only this check (repeatable): fmpy, xsd, semantic, master, libcosim",
     )
+    parser.add_argument(
+        "--write-references",
+        action="store_true",
+        help="rebuild what is stale and rewrite fmus/<id>/<id>_ref.csv of every FMU",
+    )
     parser.set_defaults(main=main)
 
 
 def main(args) -> int:
-    from cosim.build import default_fmu_dir, fmu_specs
-    from cosim.check import CHECKS, FmuCheck, FmuInputError, check_fmu, format_table, require_fmu
+    from pendulum3d.cosim.build import default_fmu_dir
+    from pendulum3d.cosim.check import (
+        CHECKS,
+        FmuCheck,
+        FmuInputError,
+        check_fmu,
+        format_table,
+        require_fmu,
+    )
+    from pendulum3d.fmus.catalogue import FMUS
 
+    if args.write_references:
+        from pendulum3d.cosim.build import build_all
+        from pendulum3d.cosim.check import write_reference_result
+
+        for identifier, path in build_all().items():
+            print(write_reference_result(identifier, path))
+        return 0
     checks = CHECKS
     if args.only:
         unknown = sorted(set(args.only) - set(CHECKS))
@@ -51,7 +69,7 @@ def main(args) -> int:
     if not paths:
         folder = default_fmu_dir()
         paths = sorted(folder.glob("*.fmu"))
-        for identifier in fmu_specs():
+        for identifier in FMUS:
             expected = folder / f"{identifier}.fmu"
             if expected not in paths:
                 missing.append(
@@ -69,4 +87,4 @@ def main(args) -> int:
         results.append(check_fmu(path, checks))
     results += missing
     print(format_table(results, checks))
-    return 0 if results and all(result.passed for result in results) else EXIT_CHECK_FAILED
+    return 0 if results and all(result.passed for result in results) else EXIT_FAILED

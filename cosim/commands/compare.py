@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from cosim.cli import EXIT_BAD_INPUT
+from pendulum3d.cosim.commands import EXIT_BAD_INPUT
 
 
 def add_parser(subparsers) -> None:
@@ -21,7 +21,9 @@ def add_parser(subparsers) -> None:
             "peak voltages, RMS tracking error."
         ),
     )
-    parser.add_argument("scenario", type=Path, help="scenario YAML file")
+    parser.add_argument(
+        "scenario", type=Path, help="scenario YAML file, or the name of a shipped one"
+    )
     parser.add_argument(
         "--controllers", metavar="A,B,...", help="comma-separated controller ids (see `cosim list`)"
     )
@@ -38,9 +40,9 @@ def add_parser(subparsers) -> None:
 
 
 def main(args) -> int:
-    from cosim.compare import compare, format_table, write_comparison
-    from cosim.results import OutputError, check_destination
-    from cosim.scenario import ScenarioError
+    from pendulum3d.cosim.compare import compare, format_table, write_comparison
+    from pendulum3d.cosim.results import OutputError, check_destination
+    from pendulum3d.cosim.scenario import ScenarioError
 
     controllers = None
     if args.controllers:

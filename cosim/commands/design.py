@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from cosim.cli import EXIT_BAD_INPUT
+from pendulum3d.cosim.commands import EXIT_BAD_INPUT
 
 
 def add_parser(subparsers) -> None:
@@ -28,17 +28,10 @@ def add_parser(subparsers) -> None:
 
 
 def designs(ids) -> dict[str, dict]:
-    """Controller id -> {name: matrix or float} from ``design_<id>()``."""
-    import importlib
+    """Controller id -> {name: matrix or float} from its design function."""
+    from pendulum3d.controllers.registry import CONTROLLERS
 
-    from controllers.registry import CONTROLLERS
-
-    result = {}
-    for controller_id in ids:
-        info = CONTROLLERS[controller_id]
-        module = importlib.import_module(f"controllers.{info.module}")
-        result[controller_id] = getattr(module, f"design_{info.id}")()
-    return result
+    return {controller_id: CONTROLLERS[controller_id].design() for controller_id in ids}
 
 
 def _jsonable(value):
@@ -48,7 +41,7 @@ def _jsonable(value):
 
 
 def main(args) -> int:
-    from controllers.registry import CONTROLLERS
+    from pendulum3d.controllers.registry import CONTROLLERS
 
     if args.controller is not None and args.controller not in CONTROLLERS:
         print(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from cosim.cli import EXIT_BAD_INPUT
+from pendulum3d.cosim.commands import EXIT_BAD_INPUT
 
 
 def add_parser(subparsers) -> None:
@@ -22,7 +22,9 @@ def add_parser(subparsers) -> None:
         ),
         epilog="Example: cosim export scenarios/regulation.yaml --ssp regulation.ssp",
     )
-    parser.add_argument("scenario", type=Path, help="scenario YAML file")
+    parser.add_argument(
+        "scenario", type=Path, help="scenario YAML file, or the name of a shipped one"
+    )
     parser.add_argument(
         "--ssp", type=Path, required=True, metavar="FILE", help="the .ssp archive to write"
     )
@@ -34,8 +36,8 @@ def add_parser(subparsers) -> None:
 
 
 def main(args) -> int:
-    from cosim.scenario import ScenarioError
-    from cosim.ssp import export_ssp
+    from pendulum3d.cosim.scenario import ScenarioError
+    from pendulum3d.cosim.ssp import export_ssp
 
     if args.ssp.suffix != ".ssp":
         print(

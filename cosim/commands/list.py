@@ -13,13 +13,14 @@ def add_parser(subparsers) -> None:
 
 
 def main(args) -> int:
-    from controllers.registry import CONTROLLERS
-    from cosim.build import default_fmu_dir, fmu_specs
+    from pendulum3d.controllers.registry import CONTROLLERS
+    from pendulum3d.cosim.build import default_fmu_dir
+    from pendulum3d.fmus.catalogue import FMUS
 
     print("controllers (id, thesis section, problem, FMU):")
     for info in CONTROLLERS.values():
         print(f"  {info.id:28s} {info.section:8s} {info.problem:10s} {info.model_identifier}.fmu")
     print(f"FMUs (in {default_fmu_dir()}):")
-    for identifier, spec in fmu_specs().items():
-        print(f"  {identifier + '.fmu':32s} {spec.script}")
+    for identifier, source in FMUS.items():
+        print(f"  {identifier + '.fmu':32s} from fmus/{identifier}/{source.shell}")
     return 0

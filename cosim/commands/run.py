@@ -5,10 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from cosim.cli import EXIT_BAD_INPUT
-
-EXIT_RUN_FAILED = 1
-EXIT_INTERRUPTED = 130  # as a shell reports a process ended by SIGINT
+from pendulum3d.cosim.commands import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED
 
 
 def add_parser(subparsers) -> None:
@@ -24,7 +21,9 @@ def add_parser(subparsers) -> None:
         ),
     )
     parser.add_argument(
-        "scenario", type=Path, help="scenario YAML file, e.g. scenarios/circle_ramp.yaml"
+        "scenario",
+        type=Path,
+        help="scenario YAML file (scenarios/circle_ramp.yaml) or a shipped one's name",
     )
     parser.add_argument(
         "--out", type=Path, metavar="DIR", help="results folder (default: results/<scenario name>)"
@@ -50,9 +49,9 @@ def add_parser(subparsers) -> None:
 
 
 def main(args) -> int:
-    from cosim.results import OutputError
-    from cosim.run import ProgressBar, run_scenario
-    from cosim.scenario import ScenarioError, load_scenario
+    from pendulum3d.cosim.results import OutputError
+    from pendulum3d.cosim.run import ProgressBar, run_scenario
+    from pendulum3d.cosim.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(
@@ -62,7 +61,7 @@ def main(args) -> int:
             algorithm=args.algorithm,
         )
         if args.out is not None:
-            from cosim.results import check_destination
+            from pendulum3d.cosim.results import check_destination
 
             check_destination(args.out)
     except (ScenarioError, OutputError) as error:
@@ -81,7 +80,7 @@ def main(args) -> int:
     _print_summary(result)
     if result.stop is None or result.metrics["fell"]:
         return 0
-    return EXIT_INTERRUPTED if result.stop.kind == "interrupted" else EXIT_RUN_FAILED
+    return EXIT_INTERRUPTED if result.stop.kind == "interrupted" else EXIT_FAILED
 
 
 def _print_summary(result) -> None:

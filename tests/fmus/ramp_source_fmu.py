@@ -1,6 +1,6 @@
 """Test system for the master: a ramp source, y = t at the end of each step."""
 
-from cosim.slave import ModelSlave, Variable
+from pendulum3d.fmus.glue import ModelSlave, Variable
 
 
 class RampSource(ModelSlave):

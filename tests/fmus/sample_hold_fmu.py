@@ -7,7 +7,7 @@ output is NaN (negative: never).
 
 import math
 
-from cosim.slave import ModelSlave, Variable
+from pendulum3d.fmus.glue import ModelSlave, Variable
 
 
 class SampleHold(ModelSlave):

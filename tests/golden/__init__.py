@@ -58,7 +58,7 @@ def record(columns: dict[str, np.ndarray], metrics: dict) -> dict:
 
 def run_case(scenario: str, controller: str) -> dict:
     """Run one case through the FMUs and return its :func:`record`."""
-    from cosim.run import run_scenario
+    from pendulum3d.cosim.run import run_scenario
 
     result = run_scenario(SCENARIOS / f"{scenario}.yaml", controller=controller, write=False)
     return record(result.columns, result.metrics)

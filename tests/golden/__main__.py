@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 from tests.golden import (
     GOLDEN_CONTROLLERS,
@@ -40,6 +39,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from cosim.fmi import exit_skipping_teardown
+    from pendulum3d.cosim.fmi import exit_skipping_teardown
 
     exit_skipping_teardown(main())

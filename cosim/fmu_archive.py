@@ -1,0 +1,118 @@
+"""Opening an FMU archive safely and reading what it declares (ours and foreign alike).
+
+Used by the scenario loader (the parameters a scenario may set, the loop's interface) and
+by ``cosim check``: an archive is refused before anything is extracted if it is not a
+zip, lacks ``modelDescription.xml``, or holds a member that would escape the extraction
+folder (``../../evil.sh``, ``/etc/passwd``).
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from pendulum3d.fmus.glue import CHOICES_MARK
+
+
+class FmuArchiveError(ValueError):
+    """The file is not a usable FMU; the message says why (without the file name)."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """What an FMU parameter accepts."""
+
+    name: str
+    kind: str  # "Real", "Integer", "Enumeration", "Boolean" or "String"
+    unit: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] = ()
+    default: Any = None
+
+
+def require_archive(path: Path) -> None:
+    """Raise :class:`FmuArchiveError` unless ``path`` is a safe zip with a model description."""
+    if not path.is_file():
+        raise FmuArchiveError("no such file")
+    if not zipfile.is_zipfile(path):
+        raise FmuArchiveError("not an FMU (not a zip archive)")
+    with zipfile.ZipFile(path) as archive:
+        names = archive.namelist()
+    if "modelDescription.xml" not in names:
+        raise FmuArchiveError("not an FMU (no modelDescription.xml)")
+    root = Path("/fmu-root")
+    for member in names:
+        resolved = (root / member).resolve()
+        if member.startswith("/") or root not in (resolved, *resolved.parents):
+            raise FmuArchiveError(f"unsafe archive member {member!r} escapes the FMU")
+
+
+def read_description(path: Path):
+    """The FMU's model description (fmpy), after :func:`require_archive`.
+
+    Cached per file and modification time: a scenario study reads the same FMUs often.
+    """
+    path = Path(path).resolve()
+    require_archive(path)
+    return _read_description(path, path.stat().st_mtime_ns)
+
+
+@lru_cache(maxsize=64)
+def _read_description(path: Path, mtime_ns: int):
+    import fmpy
+
+    try:
+        description = fmpy.read_model_description(str(path), validate=False)
+    except Exception as error:  # noqa: BLE001 - any parse failure is the file's fault
+        text = str(error).strip()
+        first_line = text.splitlines()[0] if text else type(error).__name__
+        raise FmuArchiveError(f"malformed modelDescription.xml ({first_line})") from None
+    if description.coSimulation is None:
+        raise FmuArchiveError("an FMI 2.0 co-simulation FMU")
+    return description
+
+
+def parameter_table(description) -> dict[str, Parameter]:
+    """The parameters an FMU declares: name -> :class:`Parameter` (start value as default)."""
+    table = {}
+    for variable in description.modelVariables:
+        if variable.causality != "parameter":
+            continue
+        text = variable.description or ""
+        choices: tuple[str, ...] = ()
+        if variable.type == "String" and text.endswith(")") and CHOICES_MARK in text:
+            choices = tuple(text.rsplit(CHOICES_MARK, 1)[1][:-1].split(", "))
+        table[variable.name] = Parameter(
+            variable.name,
+            variable.type,
+            variable.unit or "",
+            _number_or_none(variable.min),
+            _number_or_none(variable.max),
+            choices,
+            _typed_start(variable),
+        )
+    return table
+
+
+def _typed_start(variable) -> Any:
+    start = variable.start
+    if start is None:
+        return None
+    if variable.type == "Real":
+        return _number_or_none(start)
+    if variable.type in ("Integer", "Enumeration"):
+        return int(start)
+    if variable.type == "Boolean":
+        return start in (True, "true", "1", 1)
+    return start
+
+
+def _number_or_none(value) -> float | None:
+    try:
+        return None if value is None else float(value)
+    except (TypeError, ValueError):
+        return None

@@ -1,0 +1,274 @@
+"""Scenario files: read, override, validate against the FMUs, design, share parameters.
+
+:func:`load_scenario` does each job through its own module: the schema and the value
+checks (:mod:`.schema`), the command line's overrides (:mod:`.overrides`), the
+controller design (:mod:`.design`), the FMUs' declarations
+(:mod:`pendulum3d.cosim.fmu_archive`) and the parameters the loop shares
+(:mod:`pendulum3d.cosim.system`).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from pendulum3d.controllers.registry import CONTROLLERS
+from pendulum3d.cosim.build import build_all
+from pendulum3d.cosim.fmu_archive import (
+    FmuArchiveError,
+    Parameter,
+    parameter_table,
+    read_description,
+)
+from pendulum3d.cosim.master import ALGORITHMS
+from pendulum3d.cosim.scenario.design import designed_gains
+from pendulum3d.cosim.scenario.overrides import apply_overrides
+from pendulum3d.cosim.scenario.schema import (
+    MAX_OUTPUT_INTERVAL,
+    TOP_LEVEL,
+    Component,
+    Scenario,
+    ScenarioError,
+    mapping,
+    multiple_of_step,
+    number,
+    plant_initial,
+    read_document,
+    scenario_file,
+    section_values,
+    unknown_key,
+)
+from pendulum3d.cosim.system import (
+    DEFAULT_FALL_LIMIT_DEG,
+    DEFAULT_FMUS,
+    INSTANCES,
+    camera_period,
+    interface_of,
+    share_parameters,
+)
+
+__all__ = [
+    "Component",
+    "Scenario",
+    "ScenarioError",
+    "fmu_parameters",
+    "load_scenario",
+    "read_document",
+    "scenario_file",
+]
+
+
+def load_scenario(
+    scenario: Path | str | dict,
+    *,
+    controller: str | None = None,
+    stop_time: float | None = None,
+    algorithm: str | None = None,
+    fmu_dir: Path | str | None = None,
+) -> Scenario:
+    """Read and validate a scenario; apply the command-line overrides.
+
+    Our FMUs the scenario uses are built (if missing or stale) into ``fmu_dir`` first:
+    their model descriptions say which parameters each section may set.
+
+    Parameters
+    ----------
+    scenario : path or dict
+        A YAML file, or its content as a dict (source shown as ``<scenario>``).
+    controller, stop_time, algorithm : optional
+        Overrides of ``controller.name``, ``stop_time`` and ``algorithm``.
+    fmu_dir : path, optional
+        Where our FMUs are built (default :func:`pendulum3d.cosim.build.default_fmu_dir`).
+
+    Raises
+    ------
+    ScenarioError
+        On any bad input, naming the file, the key, the value and what is allowed.
+    """
+    if isinstance(scenario, dict):
+        source, document, stem = "<scenario>", scenario, "scenario"
+    else:
+        path = scenario_file(scenario)
+        source, document, stem = str(path), read_document(path), path.stem
+    for key in document:
+        if key not in TOP_LEVEL:
+            raise unknown_key(source, str(key), str(key), TOP_LEVEL)
+    document = apply_overrides(document, source, controller, stop_time, algorithm)
+    settings = _settings(source, document, stem)
+
+    sections = {
+        instance: dict(mapping(source, instance, document.get(instance) or {}))
+        for instance in INSTANCES
+    }
+    controller_id = sections["controller"].pop("name", None)
+    if not isinstance(controller_id, str) or controller_id not in CONTROLLERS:
+        where = (
+            ("command line", "--controller")
+            if controller is not None
+            else (source, "controller.name")
+        )
+        raise ScenarioError(*where, controller_id, f"one of {', '.join(CONTROLLERS)}")
+    info = CONTROLLERS[controller_id]
+    design = mapping(source, "controller.design", sections["controller"].pop("design", {}) or {})
+    controller_design, designed = designed_gains(source, info, design)
+
+    models = {**DEFAULT_FMUS, "controller": info.model_identifier}
+    foreign = {
+        instance: _foreign_path(source, instance, sections[instance]) for instance in INSTANCES
+    }
+    ours = {models[i] for i in INSTANCES if foreign[i] is None}
+    built = build_all(fmu_dir, only=ours)
+    components: dict[str, Component] = {}
+    for instance in INSTANCES:
+        path = foreign[instance] or built[models[instance]]
+        model, table = fmu_parameters(
+            path, source, f"{instance}.fmu" if foreign[instance] else instance, instance
+        )
+        values = _section(source, instance, sections[instance], table)
+        if instance == "controller" and designed:
+            missing = sorted(set(designed) - set(table))
+            if missing:
+                raise ScenarioError(
+                    source, "controller.design", design,
+                    f"an FMU with the designed parameters ({missing[0]} is missing)",
+                )  # fmt: skip
+            values = {**designed, **values}  # parameters given explicitly win
+        if "seed" in table and "seed" not in values:
+            values["seed"] = (
+                float(settings["seed"]) if table["seed"].kind == "Real" else settings["seed"]
+            )
+        components[instance] = Component(model, foreign[instance], values)
+    share_parameters(
+        {name: component.start_values for name, component in components.items()},
+        {name for name in INSTANCES if foreign[name] is not None},
+    )
+    camera = components["camera"]
+    camera_values = {**_defaults(built, foreign, models, "camera"), **camera.start_values}
+    if camera_values.get("period") is not None:
+        multiple_of_step(source, "camera.period", camera_values["period"], settings["step"])
+    camera.period = camera_period(camera_values)
+
+    window_start = settings.pop("window_start")
+    resolved = {**document, **settings}
+    resolved["controller"] = {"name": controller_id, **dict(document.get("controller") or {})}
+    resolved["controller"]["name"] = controller_id
+    return Scenario(
+        source=source,
+        description=document.get("description", ""),
+        fall_limit=math.radians(settings["fall_limit_deg"]),
+        window_start=window_start,
+        controller_id=controller_id,
+        controller_design=controller_design,
+        components=components,
+        document=resolved,
+        **{
+            key: settings[key]
+            for key in ("name", "stop_time", "step", "output_interval", "seed", "algorithm")
+        },
+    )
+
+
+def _settings(source: str, document: dict, stem: str) -> dict:
+    """The validated top-level settings of a scenario (SI units; fall limit in deg)."""
+    name = document.get("name", stem)
+    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        raise ScenarioError(source, "name", name, "a non-empty name without '/'")
+    if not isinstance(document.get("description", ""), str):
+        raise ScenarioError(source, "description", document["description"], "a string")
+    if "stop_time" not in document:
+        raise ScenarioError(source, "stop_time", None, "required: the simulated time in s")
+    stop = number(source, "stop_time", document["stop_time"], positive=True)
+    step = number(source, "step", document.get("step", 0.001), positive=True)
+    if step > stop:
+        raise ScenarioError(source, "step", step, f"a step <= stop_time = {stop:g} s")
+    multiple_of_step(source, "stop_time", stop, step)
+    interval = number(
+        source, "output_interval", document.get("output_interval", 0.01), positive=True,
+        maximum=MAX_OUTPUT_INTERVAL,
+    )  # fmt: skip
+    multiple_of_step(source, "output_interval", interval, step)
+    seed = document.get("seed", 1)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(source, "seed", seed, "a whole number >= 0")
+    algorithm = document.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        raise ScenarioError(source, "algorithm", algorithm, " or ".join(ALGORITHMS))
+    fall_limit_deg = number(
+        source, "fall_limit_deg", document.get("fall_limit_deg", DEFAULT_FALL_LIMIT_DEG),
+        positive=True, maximum=90.0,
+    )  # fmt: skip
+    window_start = None
+    for key, value in mapping(source, "metrics", document.get("metrics", {}) or {}).items():
+        if key != "window_start":
+            raise unknown_key(source, f"metrics.{key}", key, ["window_start"])
+        window_start = number(source, "metrics.window_start", value, minimum=0.0, maximum=stop)
+    return {
+        "name": name,
+        "stop_time": stop,
+        "step": step,
+        "output_interval": interval,
+        "seed": seed,
+        "algorithm": algorithm,
+        "fall_limit_deg": fall_limit_deg,
+        "window_start": window_start,
+    }
+
+
+def _foreign_path(source: str, instance: str, section: dict) -> Path | None:
+    """The ``fmu:`` of a section (popped), relative to the scenario file; None for ours."""
+    if "fmu" not in section:
+        return None
+    value = section.pop("fmu")
+    if not isinstance(value, str):
+        raise ScenarioError(source, f"{instance}.fmu", value, "a path to an .fmu file")
+    path = Path(value)
+    if not path.is_absolute() and source != "<scenario>":
+        path = Path(source).parent / path
+    return path
+
+
+def fmu_parameters(
+    path: Path, source: str, key: str, instance: str
+) -> tuple[str, dict[str, Parameter]]:
+    """Model identifier and parameters of the FMU of ``instance``, checked before use.
+
+    The FMU must be a safe archive with a co-simulation model description and the loop's
+    interface of ``instance`` (:func:`pendulum3d.cosim.system.interface_of`) as Reals.
+    """
+    try:
+        description = read_description(path)
+    except FmuArchiveError as error:
+        raise ScenarioError(source, key, str(path), str(error)) from None
+    declared = {v.name: (v.causality, v.type) for v in description.modelVariables}
+    needed = interface_of(instance)
+    for variable, causality in needed.items():
+        if declared.get(variable) != (causality, "Real"):
+            raise ScenarioError(
+                source, key, str(path),
+                f"an FMU with a Real {causality} {variable!r} (the {instance} interface: "
+                f"{', '.join(sorted(needed))})",
+            )  # fmt: skip
+    return description.coSimulation.modelIdentifier, parameter_table(description)
+
+
+def _section(source: str, instance: str, section: dict, table: dict[str, Parameter]) -> dict:
+    """A section's parameters (``plant.initial`` included) as FMU name -> SI value."""
+    initial = {}
+    if instance == "plant" and "initial" in section:
+        initial = plant_initial(
+            source, mapping(source, "plant.initial", section.pop("initial")), table
+        )
+    values = section_values(source, instance, section, table)
+    for name, value in initial.items():
+        if name in values:
+            raise ScenarioError(source, f"plant.{name}", values[name], "also set in plant.initial")
+        values[name] = value
+    return values
+
+
+def _defaults(built: dict, foreign: dict, models: dict, instance: str) -> dict:
+    """Default parameter values of ``instance``'s FMU (none for an FMU from elsewhere)."""
+    if foreign[instance] is not None:
+        return {}
+    table = parameter_table(read_description(built[models[instance]]))
+    return {name: parameter.default for name, parameter in table.items()}
