@@ -6,7 +6,9 @@ Its position in frame 0 is (3.20); the pendulum angles psi, vartheta obey (3.34)
 the first-order motor/cart models (3.37)/(3.38), so the cart accelerations are known and
 (3.34)/(3.35) are solved for the angular accelerations.  The angular mass matrix of
 (3.34)/(3.35) is diag(l^2 cos^2(vartheta - gamma), l^2): the psi-vartheta coupling term
-vanishes identically, so the "2x2 system" is solved by two divisions.
+vanishes identically, so the "2x2 system" is solved by two divisions.  The viscous
+friction of thesis 6.2 (ball screws and pivot: ``b_x``, ``b_y``, ``b_psi``, ``b_vartheta``,
+zero by default) enters through Rayleigh's dissipation function (docs/plant.md).
 
 State order (as (4.42)): ``psi, psi_dot, x, x_dot, vartheta, vartheta_dot, y, y_dot``;
 SI units (rad, rad/s, m, m/s), motor voltages in V.
@@ -36,7 +38,8 @@ class PendulumParameters:
     Attributes
     ----------
     M_B : float
-        Ball mass [kg] (4.2.1.5).  It cancels from (3.34)/(3.35); it scales the energy.
+        Ball mass [kg] (4.2.1.5).  It cancels from (3.34)/(3.35) without pivot friction;
+        it scales the energy.
     l : float
         Pendulum length [m] (4.2.1.5).
     g : float
@@ -50,6 +53,14 @@ class PendulumParameters:
         Time constant [s] and DC gain [m/(V s)] of the x motor and cart (3.37), [Bro06].
     tau_y, K_y : float
         The same for the y axis (3.38).
+    b_x, b_y : float
+        Viscous ball-screw friction of the x and y carts per unit of the equivalent mass
+        of motor and cart [1/s] (thesis 6.2), on top of the friction already inside the
+        identified (3.37)/(3.38): ``x'' = (K_x V_x - x') / tau_x - b_x x'``.  0 by default.
+    b_psi, b_vartheta : float
+        Viscous friction of the pivot's psi and vartheta axes [N m s/rad] (thesis 6.2):
+        the torques ``-b_psi psi'``, ``-b_vartheta vartheta'`` in (3.34)/(3.35).  0 by
+        default.  Zero friction skips the friction terms (trajectories unchanged).
     V_limit : float
         Saturation ``|V| <= V_limit`` [V] applied by :meth:`PendulumModel.step`; 0 means no
         limit (the thesis model has none).
@@ -68,6 +79,10 @@ class PendulumParameters:
     K_x: float = 0.0241  # (3.37)
     tau_y: float = 0.04  # (3.38)
     K_y: float = 0.0239  # (3.38)
+    b_x: float = 0.0
+    b_y: float = 0.0
+    b_psi: float = 0.0
+    b_vartheta: float = 0.0
     V_limit: float = 0.0
     max_substep: float = 0.001
 
@@ -75,7 +90,7 @@ class PendulumParameters:
         for name in ("M_B", "l", "tau_x", "tau_y", "max_substep"):
             if not getattr(self, name) > 0.0:  # also rejects NaN
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        for name in ("g", "V_limit"):
+        for name in ("g", "V_limit", "b_x", "b_y", "b_psi", "b_vartheta"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
 
@@ -104,13 +119,15 @@ def make_accelerations(p: PendulumParameters) -> Accelerations:
     theta, gamma = p.theta, p.gamma
     g_over_l = p.g / p.l
     inv_l = 1.0 / p.l
-    inv_tau_x, gain_x = 1.0 / p.tau_x, p.K_x / p.tau_x
-    inv_tau_y, gain_y = 1.0 / p.tau_y, p.K_y / p.tau_y
+    # The cart's damping: the identified 1/tau of (3.37)/(3.38) plus the ball-screw friction
+    # b per unit mass (docs/plant.md); 1/tau + 0.0 is 1/tau, so b = 0 changes no bit.
+    damping_x, gain_x = 1.0 / p.tau_x + p.b_x, p.K_x / p.tau_x
+    damping_y, gain_y = 1.0 / p.tau_y + p.b_y, p.K_y / p.tau_y
     sin, cos = math.sin, math.cos
 
     def accelerations(psi, psi_dot, x_dot, vartheta, vartheta_dot, y_dot, V_x, V_y):
-        x_ddot = gain_x * V_x - inv_tau_x * x_dot  # (3.37)
-        y_ddot = gain_y * V_y - inv_tau_y * y_dot  # (3.38)
+        x_ddot = gain_x * V_x - damping_x * x_dot  # (3.37)
+        y_ddot = gain_y * V_y - damping_y * y_dot  # (3.38)
         s_psi, c_psi = sin(psi - theta), cos(psi - theta)
         s_vt, c_vt = sin(vartheta - gamma), cos(vartheta - gamma)
         # (3.34) divided by M_B l^2 cos(vartheta - gamma), \dot\varphi read as \dot\psi:
@@ -133,13 +150,33 @@ def make_accelerations(p: PendulumParameters) -> Accelerations:
         )
         return psi_ddot, x_ddot, vartheta_ddot, y_ddot
 
-    return accelerations
+    if p.b_psi == 0.0 and p.b_vartheta == 0.0:
+        return accelerations
+    # Pivot friction: (3.34) + b_psi psi_dot = 0 and (3.35) + b_vartheta vartheta_dot = 0
+    # (Rayleigh, docs/plant.md), divided by the diagonal mass matrix diag(M_B l^2 c_vt^2,
+    # M_B l^2).  A wrapper, so that the frictionless plant runs the code above unchanged.
+    inertia = p.M_B * p.l * p.l
+    k_psi, k_vartheta = p.b_psi / inertia, p.b_vartheta / inertia
+
+    def dissipative_accelerations(psi, psi_dot, x_dot, vartheta, vartheta_dot, y_dot, V_x, V_y):
+        psi_ddot, x_ddot, vartheta_ddot, y_ddot = accelerations(
+            psi, psi_dot, x_dot, vartheta, vartheta_dot, y_dot, V_x, V_y
+        )
+        c_vt = cos(vartheta - gamma)
+        return (
+            psi_ddot - k_psi * psi_dot / (c_vt * c_vt),
+            x_ddot,
+            vartheta_ddot - k_vartheta * vartheta_dot,
+            y_ddot,
+        )
+
+    return dissipative_accelerations
 
 
 def derivatives(
     state: Sequence[float], V_x: float, V_y: float, p: PendulumParameters
 ) -> tuple[float, ...]:
-    """Time derivative of the state, (3.34)/(3.35) with (3.37)/(3.38).
+    """Time derivative of the state, (3.34)/(3.35) with (3.37)/(3.38) and the friction.
 
     Parameters
     ----------

@@ -34,7 +34,8 @@ class Pendulum3D(ModelSlave):
 
     description = (
         "Nonlinear 3D inverted pendulum on an inclined xy-table seen by an inclined camera, "
-        "thesis (3.20), (3.34)/(3.35), with the first-order motor/cart models (3.37)/(3.38)"
+        "thesis (3.20), (3.34)/(3.35), with the first-order motor/cart models (3.37)/(3.38) "
+        "and optional viscous ball-screw and pivot friction (6.2)"
     )
     variables = (
         Variable("V_x", "input", 0.0, "V", "motor voltage, x axis (3.37)"),
@@ -70,6 +71,13 @@ class Pendulum3D(ModelSlave):
                 maximum=high,
             )
             for name, (unit, description, low, high) in zip(STATE_NAMES, _STATES, strict=True)
+        ),
+        # Declared last so that the variables above keep their value references.
+        _parameter("b_x", "1/s", "viscous ball-screw friction / cart mass, x (6.2)", minimum=0.0),
+        _parameter("b_y", "1/s", "viscous ball-screw friction / cart mass, y (6.2)", minimum=0.0),
+        _parameter("b_psi", "N.m.s/rad", "viscous pivot friction, psi (6.2)", minimum=0.0),
+        _parameter(
+            "b_vartheta", "N.m.s/rad", "viscous pivot friction, vartheta (6.2)", minimum=0.0
         ),
     )
 
