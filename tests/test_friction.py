@@ -72,13 +72,15 @@ def lagrange_rayleigh_accelerations():
     L = T - V with T = M_B/2 |dP_B/dt|^2 (3.21) and V = M_B g Z_B (3.23) of the ball
     position (3.20), the cart coordinates x, y prescribed (the thesis's velocity-driven
     cart); D = 1/2 (b_psi psi'^2 + b_vartheta vartheta'^2).  The cart of equivalent mass
-    m_x obeys m_x x'' + beta_x x' = Q_x (Rayleigh term of D_x = beta_x x'^2 / 2) with
-    the identified drive Q_x = m_x (K_x V_x - x') / tau_x of (3.37) and beta_x = m_x b_x.
+    m_x obeys m_x x'' + c_x x' = Q_x (Rayleigh term of D_x = c_x x'^2 / 2) with the
+    identified drive Q_x = m_x (K_x V_x - x') / tau_x of (3.37) and c_x = m_x b_x [N s/m].
 
     Returns
     -------
     angular : callable
-        ``angular(q, q_dot, x_ddot, y_ddot, parameters)`` -> ``(psi'', vartheta'')``.
+        ``angular(q, q_dot, (x'', y''), parameters)`` -> ``(psi'', vartheta'')`` with
+        ``q = (psi, vartheta, x, y)`` and ``parameters = (M_B, l, g, alpha, beta, theta,
+        gamma, b_psi, b_vartheta)``, SI units.
     cart : callable
         ``cart(x_dot, V_x, tau_x, K_x, b_x)`` -> ``x''`` (the same for y).
     """
