@@ -126,8 +126,8 @@ def make_accelerations(p: PendulumParameters) -> Accelerations:
     sin, cos = math.sin, math.cos
 
     def accelerations(psi, psi_dot, x_dot, vartheta, vartheta_dot, y_dot, V_x, V_y):
-        x_ddot = gain_x * V_x - damping_x * x_dot  # (3.37)
-        y_ddot = gain_y * V_y - damping_y * y_dot  # (3.38)
+        x_ddot = gain_x * V_x - damping_x * x_dot  # (3.37) with friction
+        y_ddot = gain_y * V_y - damping_y * y_dot  # (3.38) with friction
         s_psi, c_psi = sin(psi - theta), cos(psi - theta)
         s_vt, c_vt = sin(vartheta - gamma), cos(vartheta - gamma)
         # (3.34) divided by M_B l^2 cos(vartheta - gamma), \dot\varphi read as \dot\psi:

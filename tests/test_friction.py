@@ -22,6 +22,7 @@ from plant.model import (
     PendulumParameters,
     derivatives,
     energy,
+    linearize,
     make_accelerations,
 )
 
@@ -168,6 +169,21 @@ def test_derivatives_satisfy_printed_equations_with_the_rayleigh_terms():
         assert abs(r_335 + p.b_vartheta * state[5]) < 1e-12 * scale
         # and without the Rayleigh terms the printed equations would not hold
         assert abs(r_334) + abs(r_335) > 1e3 * 1e-12 * scale
+
+
+def test_linearization_gains_the_friction_terms_of_4_42():
+    """Upright, level: (4.42) plus -b_psi/(M_B l^2) and -b_vartheta/(M_B l^2) on the angular
+    rates, -b on the cart velocities and +b/l where the cart acceleration tips the rod."""
+    p = PendulumParameters(b_x=1.4, b_y=2.5, b_psi=0.0024, b_vartheta=0.003)
+    A, B = linearize(p)
+    A_0, B_0 = linearize(PendulumParameters())
+    inertia = p.M_B * p.l**2
+    expected = np.zeros((8, 8))
+    expected[1, 1], expected[5, 5] = -p.b_psi / inertia, -p.b_vartheta / inertia
+    expected[3, 3], expected[7, 7] = -p.b_x, -p.b_y
+    expected[1, 3], expected[5, 7] = p.b_x / p.l, p.b_y / p.l
+    np.testing.assert_allclose(A - A_0, expected, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(B, B_0, rtol=1e-12)
 
 
 # -- (b) the stepper against solve_ivp --------------------------------------------------------
