@@ -33,33 +33,9 @@ from pendulum3d.cosim.build import baked_parameters
 from pendulum3d.cosim.master import StopInfo, timed
 from pendulum3d.cosim.run import run_metrics
 from pendulum3d.cosim.scenario import Scenario, load_scenario
-from pendulum3d.cosim.system import ORDER
+from pendulum3d.cosim.system import LOOP_COLUMNS, ORDER
 from pendulum3d.fmus.catalogue import FMUS, slave_classes
 from pendulum3d.fmus.glue import on_nanosecond_grid
-
-#: Recorded columns, a subset of the FMU run's with the same names.
-COLUMNS = (
-    "time",
-    "plant.psi",
-    "plant.psi_dot",
-    "plant.x",
-    "plant.x_dot",
-    "plant.vartheta",
-    "plant.vartheta_dot",
-    "plant.y",
-    "plant.y_dot",
-    "plant.ball_X",
-    "plant.ball_Y",
-    "plant.ball_Z",
-    "camera.psi",
-    "camera.vartheta",
-    "camera.u",
-    "camera.v",
-    "controller.V_x",
-    "controller.V_y",
-    "reference.r_x",
-    "reference.r_y",
-)
 
 
 @dataclass
@@ -69,7 +45,8 @@ class DirectResult:
     Attributes
     ----------
     columns : dict
-        :data:`COLUMNS` -> 1-D array, one entry per recorded instant (SI units).
+        :data:`pendulum3d.cosim.system.LOOP_COLUMNS` -> 1-D array, one entry per recorded
+        instant (SI units).
     metrics : dict
         The closed-loop metrics of :func:`pendulum3d.cosim.run.run_metrics` plus ``fell``,
         ``steps``, ``simulated_time_s``, ``wall_time_s`` (the loop) and ``realtime_factor``.
@@ -187,7 +164,7 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
     camera_period = on_nanosecond_grid(camera_every * h)  # the times every FMU sees
     h = on_nanosecond_grid(h)
 
-    records = np.full(((n_steps // record_every) + 1, len(COLUMNS)), np.nan)
+    records = np.full(((n_steps // record_every) + 1, len(LOOP_COLUMNS)), np.nan)
     row = 0
     # Outputs after initialisation, valid at t = 0 (the master reads them before the loop).
     psi, psi_dot, x, x_dot, vartheta, vartheta_dot, y, y_dot = plant_state
@@ -232,5 +209,5 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
         steps = k + 1
     wall_time = wall_clock.perf_counter() - started
     used = records[:row]
-    columns = {name: used[:, j].copy() for j, name in enumerate(COLUMNS)}
+    columns = {name: used[:, j].copy() for j, name in enumerate(LOOP_COLUMNS)}
     return columns, wall_time, steps, fall_time, timers

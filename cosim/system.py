@@ -49,6 +49,21 @@ SHARED_PARAMETERS = {"camera": ("plant", ("alpha", "beta", "theta", "gamma", "l"
 
 #: The plant's states (scenario ``plant.initial``, FMU parameters ``<state>_0``).
 PLANT_STATES = STATE_NAMES
+#: The columns every run of the loop records, whichever FMUs it uses: the plant's state and
+#: ball, the measurements, the voltages and the reference (what the direct-call baseline
+#: records; ``cosim run`` records every output of every instance besides).
+LOOP_COLUMNS = (
+    "time",
+    *(f"plant.{name}" for name in (*STATE_NAMES, "ball_X", "ball_Y", "ball_Z")),
+    "camera.psi",
+    "camera.vartheta",
+    "camera.u",
+    "camera.v",
+    "controller.V_x",
+    "controller.V_y",
+    "reference.r_x",
+    "reference.r_y",
+)
 #: The angles whose magnitude beyond the fall limit ends a run: the pendulum fell.
 FALL_ANGLES = ("plant.psi", "plant.vartheta")
 #: Default fall limit [deg] (scenario ``fall_limit_deg``).

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pendulum3d.cosim.direct import COLUMNS, run_direct
+from pendulum3d.cosim.direct import run_direct
 from pendulum3d.cosim.run import run_scenario
 from pendulum3d.cosim.scenario import load_scenario
+from pendulum3d.cosim.system import LOOP_COLUMNS
 
 from .conftest import SCENARIOS
 
@@ -23,7 +24,7 @@ def test_direct_loop_reproduces_the_fmu_run(fmu_dir, scenario, controller, stop_
     direct = run_direct(loaded)
     assert coupled.stop is None and not direct.metrics["fell"]
     assert direct.metrics["steps"] == coupled.metrics["steps"] == round(stop_time / loaded.step)
-    for name in COLUMNS:
+    for name in LOOP_COLUMNS:
         np.testing.assert_allclose(
             direct.columns[name], coupled.columns[name], rtol=1e-12, atol=1e-15, err_msg=name
         )

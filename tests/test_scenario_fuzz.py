@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pendulum3d.cosim.scenario import ScenarioError, load_scenario
+from pendulum3d.cosim.scenario.schema import TOP_LEVEL
 
 from .conftest import SCENARIOS
 
@@ -52,19 +53,8 @@ values = st.recursive(
 keys = st.one_of(
     st.sampled_from(
         [
-            "name",
-            "stop_time",
-            "step",
-            "output_interval",
-            "seed",
-            "algorithm",
-            "fall_limit_deg",
-            "metrics",
+            *TOP_LEVEL,
             "window_start",
-            "plant",
-            "camera",
-            "reference",
-            "controller",
             "initial",
             "psi_deg",
             "vartheta",

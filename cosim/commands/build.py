@@ -25,5 +25,6 @@ def main(args) -> int:
     def report(identifier: str, path: Path, rebuilt: bool) -> None:
         print(f"{'built  ' if rebuilt else 'current'} {path}")
 
-    build_all(args.out, force=args.force, report=report)
+    paths = build_all(args.out, force=args.force, report=report)
+    print(f"{len(paths)} FMUs in {next(iter(paths.values())).parent}")
     return 0
