@@ -91,5 +91,6 @@ CONTROLLERS: dict[str, ControllerInfo] = {
             "tracking",
             "Non-linear-MRAC",
         ),
+        ControllerInfo("mpc", "Mpc", "mpc", "6.2", "tracking", "MPC"),
     )
 }
