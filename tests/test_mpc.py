@@ -1,0 +1,284 @@
+"""The model-predictive controller of thesis 6.2: QP, Kalman filter, reference model, loops."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.optimize
+import yaml
+
+from controllers.estimator import rk4_transition
+from controllers.linear_model import axis_matrices, plant_matrices
+from controllers.mpc import (
+    OMEGA_RESOLUTION,
+    PERIOD,
+    MpcLaw,
+    ReferenceExtrapolation,
+    ReferenceGains,
+    design_mpc,
+    exosystem_transition,
+    solve_box_qp,
+)
+from controllers.reference import ReferenceParameters, reference
+from cosim.run import run_scenario
+from tests.conftest import SCENARIOS
+
+DESIGN = design_mpc()
+TAU, K_MOTOR = 0.0714, 0.0241  # x axis, (3.37)
+Q_X = np.diag(DESIGN["Q_diag"][:4])
+R_X = float(DESIGN["R_diag"][0])
+
+
+def make_law(**options) -> MpcLaw:
+    names = ("P_x", "P_y", "L_x", "L_y", "Q_diag", "R_diag", "horizon", "period")
+    return MpcLaw(*(DESIGN[name] for name in names), **options)
+
+
+def x_axis_model() -> tuple[np.ndarray, np.ndarray]:
+    return rk4_transition(*axis_matrices(TAU, K_MOTOR), PERIOD)
+
+
+def stacked_least_squares(Phi, Gamma, z0, zr, ur):
+    """``A U - b`` whose squared norm is the MPC cost, built by simulating unit inputs."""
+    N = ur.size
+    P = DESIGN["P_x"]
+    rows, rhs = [], []
+    free = [z0]
+    for _ in range(N):
+        free.append(Phi @ free[-1])
+    responses = np.zeros((N + 1, N, 4))  # responses[j, i]: z_j for a unit u_i
+    for i in range(N):
+        z = Gamma[:, 0].copy()
+        for j in range(i + 1, N + 1):
+            responses[j, i] = z
+            z = Phi @ z
+    for j in range(1, N + 1):
+        root = scipy.linalg.cholesky(P) if j == N else np.sqrt(Q_X)  # Q is diagonal
+        rows.append(root @ responses[j].T)
+        rhs.append(root @ (zr[j] - free[j]))
+    rows.append(math.sqrt(R_X) * np.eye(N))
+    rhs.append(math.sqrt(R_X) * ur)
+    return np.vstack(rows), np.concatenate(rhs)
+
+
+def circle_reference(omega: float, phase: float, N: int, radius: float = 0.05):
+    """The state ``e`` of the circle's x component now, and the reference of the law."""
+    e0 = radius * np.array(
+        [math.cos(phase), -omega * math.sin(phase), -(omega**2) * math.cos(phase)]
+    )
+    Phi, Gamma = x_axis_model()
+    Pi, Psi = ReferenceGains(Phi, Gamma)(exosystem_transition(omega, [PERIOD])[0])
+    ur = np.array([Psi @ E @ e0 for E in exosystem_transition(omega, PERIOD * np.arange(N))])
+    zr = [Pi @ e0]
+    for u in ur:
+        zr.append(Phi @ zr[-1] + Gamma[:, 0] * u)
+    return e0, np.array(zr), ur
+
+
+# -- reference model ------------------------------------------------------------------------
+
+
+def test_reference_gains_move_the_cart_exactly_along_the_circle():
+    omega, phase, N = 2.0, 0.7, 25
+    _, zr, _ = circle_reference(omega, phase, N)
+    times = PERIOD * np.arange(N + 1)
+    np.testing.assert_allclose(zr[:, 2], 0.05 * np.cos(phase + omega * times), rtol=0, atol=1e-12)
+    # The lean of the sinusoidal steady state of (4.40): psi = x'' / (g + l omega^2).
+    lean = -(omega**2) * zr[:, 2] / (9.81 + 0.5 * omega**2)
+    np.testing.assert_allclose(zr[:, 0], lean, rtol=0, atol=2e-5 * 0.05)
+
+
+def test_reference_extrapolation_recovers_rest_ramp_and_circle():
+    T = PERIOD
+    extrapolation = ReferenceExtrapolation(T)
+    for _ in range(5):
+        omega, e_x, e_y = extrapolation.update(0.0, 0.0)
+    assert (omega, e_x, e_y) == (0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    for k in range(5):
+        omega, e_x, e_y = extrapolation.update(0.01 * k * T, 0.0)
+    assert omega == 0.0
+    assert e_x == pytest.approx((0.01 * 4 * T, 0.01, 0.0), abs=1e-12)
+    omega_true, radius = 1.2345, 0.05
+    for k in range(5):
+        phi = 0.3 + omega_true * k * T
+        omega, e_x, e_y = extrapolation.update(radius * math.cos(phi), radius * math.sin(phi))
+    assert omega == pytest.approx(omega_true, abs=OMEGA_RESOLUTION / 2 + 1e-9)
+    s, c = math.sin(phi), math.cos(phi)
+    w = omega_true
+    assert e_x == pytest.approx((radius * c, -radius * w * s, -radius * w * w * c), abs=2e-5)
+    assert e_y == pytest.approx((radius * s, radius * w * c, -radius * w * w * s), abs=2e-5)
+
+
+# -- the QP ---------------------------------------------------------------------------------
+
+
+def test_unconstrained_solution_is_the_condensed_least_squares():
+    law = make_law(V_max=1e6)
+    axis = law._axes[0]
+    omega, N = 2.0, round(DESIGN["horizon"])
+    e0, zr, ur = circle_reference(omega, 0.4, N)
+    axis.set_reference_model(exosystem_transition(omega, PERIOD * np.arange(N + 1)))
+    z0 = np.array([0.01, -0.05, 0.03, 0.02])
+    U = axis.optimal_inputs(np.concatenate((z0, e0))).copy()
+    A, b = stacked_least_squares(*x_axis_model(), z0, zr, ur)
+    expected = np.linalg.lstsq(A, b, rcond=None)[0]
+    np.testing.assert_allclose(U, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+
+
+def test_unconstrained_first_voltage_is_the_infinite_horizon_lqr():
+    Phi, Gamma = x_axis_model()
+    P = scipy.linalg.solve_discrete_are(Phi, Gamma, Q_X, np.array([[R_X]]))
+    K = np.linalg.solve(R_X + Gamma.T @ P @ Gamma, Gamma.T @ P @ Phi)
+    axis = make_law(V_max=1e6)._axes[0]
+    axis.set_reference_model(exosystem_transition(0.0, PERIOD * np.arange(26)))
+    for z0 in np.eye(4) * np.array([0.01, 0.1, 0.01, 0.1]):
+        u0 = axis.optimal_inputs(np.concatenate((z0, np.zeros(3))))[0]
+        assert u0 == pytest.approx(-(K @ z0)[0], rel=1e-9)
+
+
+def test_constrained_solution_is_the_bounded_least_squares_and_satisfies_kkt():
+    V_max = 4.0
+    law = make_law(V_max=V_max)
+    axis = law._axes[0]
+    omega, N = 2.0, round(DESIGN["horizon"])
+    e0, zr, ur = circle_reference(omega, 1.1, N)
+    axis.set_reference_model(exosystem_transition(omega, PERIOD * np.arange(N + 1)))
+    z0 = np.array([0.04, 0.1, -0.01, 0.0])
+    U = axis.optimal_inputs(np.concatenate((z0, e0))).copy()
+    A, b = stacked_least_squares(*x_axis_model(), z0, zr, ur)
+    unconstrained = np.linalg.lstsq(A, b, rcond=None)[0]
+    assert np.abs(unconstrained).max() > 2 * V_max  # the limits are active
+    bounded = scipy.optimize.lsq_linear(A, b, bounds=(-V_max, V_max), method="bvls", tol=1e-14)
+    np.testing.assert_allclose(U, bounded.x, rtol=0, atol=1e-7 * V_max)
+    assert_kkt(A.T @ A, -A.T @ b, V_max, U)
+
+
+def assert_kkt(H, f, bound, U):
+    """Feasible, stationary on the free entries, multipliers of the active bounds >= 0."""
+    gradient = H @ U + f
+    scale = 1e-8 * (np.abs(f).max() + np.abs(H).max() * bound)
+    assert np.abs(U).max() <= bound
+    upper, lower = U >= bound, U <= -bound
+    free = ~(upper | lower)
+    assert upper.any() or lower.any()
+    assert np.abs(gradient[free]).max(initial=0.0) < scale
+    assert (gradient[upper] <= scale).all() and (gradient[lower] >= -scale).all()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_box_qp_is_the_bounded_least_squares_on_random_instances(seed):
+    rng = np.random.default_rng(seed)
+    n = 12
+    M = rng.standard_normal((n + 3, n))
+    H = M.T @ M + 0.1 * np.eye(n)
+    f = 3.0 * rng.standard_normal(n)
+    bound = 1.0
+    # 1/2 U'HU + f'U = |A U - b|^2 / 2 + const with H = A'A.
+    A = scipy.linalg.cholesky(H)
+    b = -scipy.linalg.solve_triangular(A, f, trans="T")
+    exact = scipy.optimize.lsq_linear(A, b, bounds=(-bound, bound), method="bvls", tol=1e-14).x
+    for start in (None, rng.uniform(-bound, bound, n), np.sign(rng.standard_normal(n))):
+        U = solve_box_qp(H, f, bound, start)
+        np.testing.assert_allclose(U, exact, rtol=0, atol=1e-9)
+        assert_kkt(H, f, bound, U)
+
+
+# -- closed loops ---------------------------------------------------------------------------
+
+
+def test_unconstrained_closed_loop_with_delay_is_stable_and_is_what_the_law_does():
+    """Sampled x axis with the camera angle one frame old, Kalman filter, u = -K xhat."""
+    Phi, Gamma = x_axis_model()
+    P = scipy.linalg.solve_discrete_are(Phi, Gamma, Q_X, np.array([[R_X]]))
+    K = np.linalg.solve(R_X + Gamma.T @ P @ Gamma, Gamma.T @ P @ Phi)
+    L = DESIGN["L_x"]
+    # Plant xi = (z, angle one frame ago), measured (that angle, position now).
+    Phi_a = np.zeros((5, 5))
+    Phi_a[:4, :4], Phi_a[4, 0] = Phi, 1.0
+    Gamma_a = np.vstack((Gamma, [[0.0]]))
+    C_a = np.zeros((2, 5))
+    C_a[0, 4] = C_a[1, 2] = 1.0
+    # Closed-loop state s = (plant xi, filter prior); the filter's posterior from s:
+    posterior = np.hstack((L @ C_a, np.eye(5) - L @ C_a))
+    feedback = -np.hstack((K, [[0.0]])) @ posterior
+    closed = np.vstack((np.hstack((Phi_a, np.zeros((5, 5)))), Phi_a @ posterior))
+    closed += np.vstack((Gamma_a, Gamma_a)) @ feedback
+    assert np.abs(np.linalg.eigvals(closed)).max() < 1.0
+    # The law, fed the same measurements (one call per frame), applies the same voltages.
+    law = make_law(V_max=1e6)
+    s = np.zeros(10)
+    s[0] = 0.02
+    applied, expected = [], []
+    for _ in range(100):
+        applied.append(law.step(s[4], 0.0, s[2], 0.0, 0.0, 0.0, PERIOD)[0])
+        expected.append((feedback @ s)[0])
+        s = closed @ s
+        np.testing.assert_allclose(law._axes[0].estimate, s[5:], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(applied, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+
+
+def simulate_linear(law: MpcLaw, seconds: float, kind: str) -> dict[str, np.ndarray]:
+    """The law on the linear model (4.42) every 1 ms, the camera angles 8 ms old."""
+    A, B, _ = plant_matrices()
+    Phi, Gamma = rk4_transition(A, B, 0.001)
+    X = np.zeros(8)
+    X[0] = X[4] = math.radians(1.72)  # 4.2.1.5
+    parameters = ReferenceParameters(kind=kind)
+    measured, captured = (0.0, 0.0), None
+    n = round(seconds / 0.001)
+    log = {name: np.zeros(n) for name in ("t", "V_x", "V_y", "e", "psi", "vartheta")}
+    for k in range(n):
+        t = k * 0.001
+        if k % 8 == 0:
+            measured, captured = (captured or measured), (X[0], X[4])
+        r_x, r_y = reference(t, parameters)
+        V = law.step(*measured, X[2], X[6], r_x, r_y, 0.001)
+        log["t"][k], log["V_x"][k], log["V_y"][k] = t, *V
+        log["e"][k] = math.hypot(X[2] - r_x, X[6] - r_y)
+        log["psi"][k], log["vartheta"][k] = X[0], X[4]
+        X = Phi @ X + Gamma @ np.asarray(V)
+    return log
+
+
+def test_voltages_stay_within_the_limit_and_the_pendulum_is_balanced():
+    V_max = 5.0  # saturated for the first 2.4 s
+    log = simulate_linear(make_law(V_max=V_max), 6.0, "regulation")
+    assert max(np.abs(log["V_x"]).max(), np.abs(log["V_y"]).max()) == pytest.approx(V_max)
+    assert np.abs(log["V_x"]).max() <= V_max and np.abs(log["V_y"]).max() <= V_max
+    last = log["t"] > 5.0
+    assert np.abs(log["psi"][last]).max() < math.radians(0.01)
+    assert np.abs(log["vartheta"][last]).max() < math.radians(0.01)
+
+
+def test_the_cart_follows_the_circle_exactly_on_the_linear_model():
+    law = make_law()
+    log = simulate_linear(law, 40.0, "ramp_circle")
+    on_circle = log["t"] > 35.0
+    assert log["e"][on_circle].max() < 1e-6
+
+
+# -- design and FMU -------------------------------------------------------------------------
+
+
+def test_design_rejects_bad_options():
+    with pytest.raises(ValueError, match="Q_diag"):
+        design_mpc(Q_diag=(1.0, 2.0))
+    with pytest.raises(ValueError, match="horizon"):
+        design_mpc(horizon=0)
+    with pytest.raises(ValueError, match="positive"):
+        design_mpc(R_diag=(0.0, 1.0))
+    assert design_mpc(delay_frames=2)["L_x"].shape == (6, 2)
+
+
+def test_mpc_fmu_balances_within_its_voltage_limit():
+    scenario = yaml.safe_load((SCENARIOS / "regulation.yaml").read_text())
+    scenario["controller"] = {"name": "mpc", "V_max": 6.0}
+    result = run_scenario(scenario, write=False)
+    metrics = result.metrics
+    assert not metrics["fell"]
+    assert max(metrics["max_abs_V_x"], metrics["max_abs_V_y"]) == pytest.approx(6.0)
+    assert metrics["rms_psi_window_deg"] < 0.1 and metrics["rms_vartheta_window_deg"] < 0.1
+    assert metrics["max_cart_offset_window_m"] < 2e-3
