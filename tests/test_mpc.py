@@ -23,7 +23,9 @@ from controllers.mpc import (
     solve_box_qp,
 )
 from controllers.reference import ReferenceParameters, reference
+from cosim.direct import COLUMNS, run_direct
 from cosim.run import run_scenario
+from cosim.scenario import load_scenario
 from tests.conftest import SCENARIOS
 
 DESIGN = design_mpc()
@@ -282,3 +284,15 @@ def test_mpc_fmu_balances_within_its_voltage_limit():
     assert max(metrics["max_abs_V_x"], metrics["max_abs_V_y"]) == pytest.approx(6.0)
     assert metrics["rms_psi_window_deg"] < 0.1 and metrics["rms_vartheta_window_deg"] < 0.1
     assert metrics["max_cart_offset_window_m"] < 2e-3
+
+
+def test_direct_loop_reproduces_the_mpc_fmu_run(fmu_dir):
+    # 11 s of circle_ramp: the saturated start and the start of the ramp at 10 s.
+    loaded = load_scenario(SCENARIOS / "circle_ramp.yaml", controller="mpc", stop_time=11.0)
+    coupled = run_scenario(loaded, fmu_dir=fmu_dir, write=False)
+    direct = run_direct(loaded)
+    for name in COLUMNS:
+        np.testing.assert_allclose(
+            direct.columns[name], coupled.columns[name], rtol=1e-12, atol=1e-15, err_msg=name
+        )
+    assert direct.metrics["max_abs_V_x"] == pytest.approx(10.0)  # V_MAX, active at the start
