@@ -374,23 +374,23 @@ def _transition_terms(omega: float, t: float) -> tuple[float, float]:
 class ReferenceExtrapolation:
     """Angular velocity and state ``(r, v, a)`` of both axes' reference, once per frame.
 
-        The reference model of :func:`exosystem_transition` makes the differences
-        ``d_k = r_k - r_{k-1}`` of consecutive frames obey ``d_{k+1} + d_{k-1} = 2 cos(omega T)
-        d_k``; ``cos(omega T)`` is fitted to the last three differences of both axes by least
-        squares (1 at rest and on the ramp), bounded to ``0 <= omega <= omega_max`` and rounded to
-    :data:`OMEGA_RESOLUTION`.  Then
-        each axis's ``(v, a)`` at the current frame follow from its last three references;
-        ``a`` is bounded by ``acceleration_max`` (the kinks of Table 4.1's path), ``v`` then
-        matches the last difference.
+    The reference model of :func:`exosystem_transition` makes the differences
+    ``d_k = r_k - r_{k-1}`` of consecutive frames obey
+    ``d_{k+1} + d_{k-1} = 2 cos(omega T) d_k``; ``cos(omega T)`` is fitted to the last three
+    differences of both axes by least squares (1 at rest and on the ramp), bounded to
+    ``0 <= omega <= omega_max`` and rounded to :data:`OMEGA_RESOLUTION`.  Then each axis's
+    ``(v, a)`` at the current frame follow from its last three references; ``a`` is bounded
+    by ``acceleration_max`` (the kinks of Table 4.1's path), ``v`` then matches the last
+    difference.
 
-        Parameters
-        ----------
-        period : float
-            ``T`` [s].
-        omega_max : float
-            [rad/s], ``>= 0``.
-        acceleration_max : float
-            [m/s^2], ``>= 0``.
+    Parameters
+    ----------
+    period : float
+        ``T`` [s].
+    omega_max : float
+        [rad/s], ``>= 0``.
+    acceleration_max : float
+        [m/s^2], ``>= 0``.
     """
 
     def __init__(
@@ -408,14 +408,14 @@ class ReferenceExtrapolation:
 
     def reset(self) -> None:
         """Forget the history: the next reference is taken as at rest."""
-        self._x: tuple[float, float, float] | None = None
-        self._y: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._x: tuple[float, float, float] | None = None  # r_{m-1}, r_{m-2}, r_{m-3}
+        self._y: tuple[float, float, float] | None = None
 
     def update(
         self, r_x: float, r_y: float
     ) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
         """``omega`` [rad/s] and ``(r, v, a)`` [m, m/s, m/s^2] of x and y at this frame."""
-        if self._x is None:
+        if self._x is None or self._y is None:
             self._x, self._y = (r_x, r_x, r_x), (r_y, r_y, r_y)
         x1, x2, x3 = self._x
         y1, y2, y3 = self._y
