@@ -11,7 +11,7 @@ import scipy.optimize
 import yaml
 
 from controllers.estimator import rk4_transition
-from controllers.linear_model import axis_matrices, plant_matrices
+from controllers.linear_model import NominalPlant, axis_matrices, plant_matrices
 from controllers.mpc import (
     OMEGA_RESOLUTION,
     PERIOD,
@@ -29,7 +29,7 @@ from cosim.scenario import load_scenario
 from tests.conftest import SCENARIOS
 
 DESIGN = design_mpc()
-TAU, K_MOTOR = 0.0714, 0.0241  # x axis, (3.37)
+PLANT = NominalPlant()
 Q_X = np.diag(DESIGN["Q_diag"][:4])
 R_X = float(DESIGN["R_diag"][0])
 
@@ -40,7 +40,7 @@ def make_law(**options) -> MpcLaw:
 
 
 def x_axis_model() -> tuple[np.ndarray, np.ndarray]:
-    return rk4_transition(*axis_matrices(TAU, K_MOTOR), PERIOD)
+    return rk4_transition(*axis_matrices(PLANT.tau_x, PLANT.K_x, PLANT.l, PLANT.g), PERIOD)
 
 
 def stacked_least_squares(Phi, Gamma, z0, zr, ur):
@@ -89,7 +89,7 @@ def test_reference_gains_move_the_cart_exactly_along_the_circle():
     times = PERIOD * np.arange(N + 1)
     np.testing.assert_allclose(zr[:, 2], 0.05 * np.cos(phase + omega * times), rtol=0, atol=1e-12)
     # The lean of the sinusoidal steady state of (4.40): psi = x'' / (g + l omega^2).
-    lean = -(omega**2) * zr[:, 2] / (9.81 + 0.5 * omega**2)
+    lean = -(omega**2) * zr[:, 2] / (PLANT.g + PLANT.l * omega**2)
     np.testing.assert_allclose(zr[:, 0], lean, rtol=0, atol=2e-5 * 0.05)
 
 
