@@ -67,7 +67,11 @@ def stacked_least_squares(Phi, Gamma, z0, zr, ur):
 
 
 def circle_reference(omega: float, phase: float, N: int, radius: float = 0.05):
-    """The state ``e`` of the circle's x component now, and the reference of the law."""
+    """``e = (r, v, a)`` of the circle's x component at ``phase``, and the law's reference.
+
+    The reference states ``zr_0 .. zr_N`` start at ``Pi e`` and are simulated through the
+    sampled model with the voltages ``ur_j = Psi E^j e`` of the regulator equations.
+    """
     e0 = radius * np.array(
         [math.cos(phase), -omega * math.sin(phase), -(omega**2) * math.cos(phase)]
     )
@@ -88,7 +92,8 @@ def test_reference_gains_move_the_cart_exactly_along_the_circle():
     _, zr, _ = circle_reference(omega, phase, N)
     times = PERIOD * np.arange(N + 1)
     np.testing.assert_allclose(zr[:, 2], 0.05 * np.cos(phase + omega * times), rtol=0, atol=1e-12)
-    # The lean of the sinusoidal steady state of (4.40): psi = x'' / (g + l omega^2).
+    # The lean of the continuous sinusoidal steady state of (4.40), psi = x'' / (g + l
+    # omega^2), to 6e-5 of its amplitude at the samples (not x'' / g: 17 % more).
     lean = -(omega**2) * zr[:, 2] / (PLANT.g + PLANT.l * omega**2)
     np.testing.assert_allclose(zr[:, 0], lean, rtol=0, atol=2e-5 * 0.05)
 
