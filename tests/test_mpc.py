@@ -227,7 +227,7 @@ def test_unconstrained_closed_loop_with_delay_is_stable_and_is_what_the_law_does
     np.testing.assert_allclose(applied, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
 
 
-def simulate_linear(law: MpcLaw, seconds: float, kind: str) -> dict[str, np.ndarray]:
+def simulate_linear(law, seconds: float, kind: str) -> dict[str, np.ndarray]:
     """The law on the linear model (4.42) every 1 ms, the camera angles 8 ms old."""
     A, B, _ = plant_matrices()
     Phi, Gamma = rk4_transition(A, B, 0.001)
@@ -258,6 +258,23 @@ def test_voltages_stay_within_the_limit_and_the_pendulum_is_balanced():
     last = log["t"] > 5.0
     assert np.abs(log["psi"][last]).max() < math.radians(0.01)
     assert np.abs(log["vartheta"][last]).max() < math.radians(0.01)
+
+
+class ClippedLaw:
+    """A law whose voltages are clipped to +-V_max afterwards."""
+
+    def __init__(self, law: MpcLaw, V_max: float):
+        self.law, self.V_max = law, V_max
+
+    def step(self, *args: float) -> tuple[float, float]:
+        V_x, V_y = self.law.step(*args)
+        return tuple(min(max(V, -self.V_max), self.V_max) for V in (V_x, V_y))
+
+
+def test_the_limit_in_the_qp_catches_the_pendulum_that_clipping_loses():
+    # Without the limit in the QP the law is the discrete LQR; clipped to 5 V it falls.
+    log = simulate_linear(ClippedLaw(make_law(V_max=1e6), 5.0), 3.0, "regulation")
+    assert np.abs(log["psi"]).max() > math.radians(30.0)
 
 
 def test_the_cart_follows_the_circle_exactly_on_the_linear_model():
