@@ -35,9 +35,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controllers.estimator import NOMINAL_PLANT, rk4_transition
-from controllers.linear_model import NominalPlant, axis_matrices
-from controllers.state_feedback import ESTIMATOR_Q_DIAG, ESTIMATOR_R_DIAG, Q_DIAG, R_DIAG_STATED
+from pendulum3d.controllers.estimator import NOMINAL_PLANT, rk4_transition
+from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices
+from pendulum3d.controllers.state_feedback import (
+    ESTIMATOR_Q_DIAG,
+    ESTIMATOR_R_DIAG,
+    Q_DIAG,
+    R_DIAG_STATED,
+)
 
 #: Controller sample time [s]: the camera period of thesis 6.2 (8 ms).
 PERIOD = 0.008

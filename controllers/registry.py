@@ -15,6 +15,7 @@ from pendulum3d.controllers.feedback_linearization import (
     design_feedback_linearization,
     design_feedback_linearization_mrac,
 )
+from pendulum3d.controllers.mpc import MpcLaw, design_mpc
 from pendulum3d.controllers.mrac import MracLaw, MracTrackingLaw, design_mrac, design_mrac_tracking
 from pendulum3d.controllers.pid import PidLaw, design_pid
 from pendulum3d.controllers.robust_tracking import RobustTrackingLaw, design_robust_tracking
@@ -119,6 +120,6 @@ CONTROLLERS: dict[str, ControllerInfo] = {
             "tracking",
             "Non-linear-MRAC",
         ),
-        ControllerInfo("mpc", "Mpc", "mpc", "6.2", "tracking", "MPC"),
+        ControllerInfo("mpc", "Mpc", design_mpc, MpcLaw, "6.2", "tracking", "MPC"),
     )
 }

@@ -73,6 +73,7 @@ def slave_classes() -> dict[str, type]:
     from pendulum3d.fmus.FeedbackLinearizationMrac.pendulum3d_feedback_linearization_mrac import (
         FeedbackLinearizationMrac,
     )
+    from pendulum3d.fmus.Mpc.pendulum3d_mpc import Mpc
     from pendulum3d.fmus.Mrac.pendulum3d_mrac import Mrac
     from pendulum3d.fmus.MracTracking.pendulum3d_mrac_tracking import MracTracking
     from pendulum3d.fmus.Pendulum3D.pendulum3d_plant import Pendulum3D
@@ -86,6 +87,6 @@ def slave_classes() -> dict[str, type]:
 
     classes = (
         Pendulum3D, Camera, Reference, Pid, StateFeedback, FeedbackLinearization, Mrac,
-        StateFeedbackTracking, MracTracking, RobustTracking, FeedbackLinearizationMrac,
+        StateFeedbackTracking, MracTracking, RobustTracking, FeedbackLinearizationMrac, Mpc,
     )  # fmt: skip
     return {slave.__name__: slave for slave in classes}

@@ -10,9 +10,9 @@ import scipy.linalg
 import scipy.optimize
 import yaml
 
-from controllers.estimator import rk4_transition
-from controllers.linear_model import NominalPlant, axis_matrices, plant_matrices
-from controllers.mpc import (
+from pendulum3d.controllers.estimator import rk4_transition
+from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices, plant_matrices
+from pendulum3d.controllers.mpc import (
     OMEGA_RESOLUTION,
     PERIOD,
     MpcLaw,
@@ -22,10 +22,11 @@ from controllers.mpc import (
     exosystem_transition,
     solve_box_qp,
 )
-from controllers.reference import ReferenceParameters, reference
-from cosim.direct import COLUMNS, run_direct
-from cosim.run import run_scenario
-from cosim.scenario import load_scenario
+from pendulum3d.controllers.reference import ReferenceParameters, reference
+from pendulum3d.cosim.direct import run_direct
+from pendulum3d.cosim.run import run_scenario
+from pendulum3d.cosim.scenario import load_scenario
+from pendulum3d.cosim.system import LOOP_COLUMNS
 from tests.conftest import SCENARIOS
 
 DESIGN = design_mpc()
@@ -313,7 +314,7 @@ def test_direct_loop_reproduces_the_mpc_fmu_run(fmu_dir):
     loaded = load_scenario(SCENARIOS / "circle_ramp.yaml", controller="mpc", stop_time=11.0)
     coupled = run_scenario(loaded, fmu_dir=fmu_dir, write=False)
     direct = run_direct(loaded)
-    for name in COLUMNS:
+    for name in LOOP_COLUMNS:
         np.testing.assert_allclose(
             direct.columns[name], coupled.columns[name], rtol=1e-12, atol=1e-15, err_msg=name
         )

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from controllers.fmu_base import ControllerSlave
-from controllers.mpc import (
+from pendulum3d.controllers.mpc import (
     ACCELERATION_MAX,
     DELAY_FRAMES,
     HORIZON,
@@ -12,7 +11,8 @@ from controllers.mpc import (
     V_MAX,
     MpcLaw,
 )
-from cosim.slave import Variable, matrix_parameter
+from pendulum3d.fmus.controller import ControllerSlave
+from pendulum3d.fmus.glue import Variable, matrix_parameter
 
 
 class Mpc(ControllerSlave):
