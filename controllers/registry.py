@@ -91,5 +91,13 @@ CONTROLLERS: dict[str, ControllerInfo] = {
             "tracking",
             "Non-linear-MRAC",
         ),
+        ControllerInfo(
+            "universal_tracking",
+            "UniversalTracking",
+            "universal_tracking",
+            "new",
+            "tracking",
+            "Universal Tracking",
+        ),
     )
 }

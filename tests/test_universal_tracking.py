@@ -1,0 +1,237 @@
+"""Universal tracking: the omega-scheduled servo-compensator for the whole Table 4.1 reference."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from controllers.estimator import AXIS_C, axis_gain
+from controllers.linear_model import axis_matrices
+from controllers.reference import ReferenceParameters, reference
+from controllers.universal_tracking import (
+    N_OMEGA,
+    OMEGA_FILTER_TIME,
+    Q_DIAG,
+    R_DIAG,
+    UniversalTrackingLaw,
+    augmented_matrices,
+    design_universal_tracking,
+    omega_grid,
+    servo_matrices,
+    servo_transition,
+)
+from cosim.run import run_scenario
+from tests.conftest import SCENARIOS
+
+H = 0.001  # controller step [s] (4.2.1.5)
+FRAME_STEPS = 8  # camera: one frame every 8 ms, visible 8 ms later (6.2)
+AXES = ((0.0714, 0.0241), (0.04, 0.0239))  # (tau, K) of x and y (3.37)/(3.38)
+
+
+@functools.cache
+def design():
+    return design_universal_tracking()
+
+
+@functools.cache
+def law() -> UniversalTrackingLaw:
+    gains = design()
+    return UniversalTrackingLaw(
+        gains["K_table_x"], gains["K_table_y"], gains["omega_max"], gains["L"]
+    )
+
+
+def scheduled_omegas() -> np.ndarray:
+    """Every grid point, and four points between each two (interpolated gains)."""
+    return np.linspace(0.0, design()["omega_max"], 5 * (N_OMEGA - 1) + 1)
+
+
+def axis_loop(axis: int, omega: float):
+    """Continuous closed loop of one axis, state (plant 4, estimate 4, servo 3).
+
+    Returns the matrix of ``z' = F z + G r`` and the row ``E`` of ``e = E z - r``.
+    """
+    A, B = axis_matrices(*AXES[axis])
+    L = axis_gain(design()["L"], axis)
+    K = law().gains(omega)[axis]
+    k_eta, k_x = K[:3], K[3:]
+    A_tilde, B_tilde = servo_matrices(omega)
+    position = AXIS_C[1:2]
+    F = np.block(
+        [
+            [A, -B @ k_x[None], -B @ k_eta[None]],
+            [L @ AXIS_C, A - L @ AXIS_C - B @ k_x[None], -B @ k_eta[None]],
+            [B_tilde @ position, np.zeros((3, 4)), A_tilde],
+        ]
+    )
+    G = np.zeros((11, 1))
+    G[8:] = -B_tilde
+    E = np.hstack((position, np.zeros((1, 7))))
+    return F, G, E
+
+
+def zoh(F: np.ndarray, G: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation of ``z' = F z + G w`` with ``w`` held over ``h``."""
+    n, m = G.shape
+    block = scipy.linalg.expm(np.block([[F, G], [np.zeros((m, n + m))]]) * h)
+    return block[:n, :n], block[:n, n:]
+
+
+def camera_period_map(axis: int, omega: float) -> np.ndarray:
+    """One 8 ms camera period of an axis's loop as a discrete linear map (1 ms steps).
+
+    State (plant 4, estimate 4, servo 3, shown angle 1): the controller sees the position
+    every step and the angle of the frame taken one period earlier (8 ms delay), as the
+    law runs in the master: voltages from the estimate and servo state, then estimator
+    and servo advance with them and the held measurements, then the plant.
+    """
+    A, B = axis_matrices(*AXES[axis])
+    L = axis_gain(design()["L"], axis)
+    K = law().gains(omega)[axis]
+    plant_phi, plant_gamma = zoh(A, B, H)
+    estimator_phi, estimator_gamma = zoh(A - L @ AXIS_C, np.hstack((B, L)), H)
+    servo_phi, servo_gamma = zoh(*servo_matrices(omega), H)
+    step = np.zeros((12, 12))
+    u = -np.concatenate((np.zeros(4), K[3:], K[:3], [0.0]))  # u as a row of the state
+    step[:4, :4] = plant_phi
+    step[:4] += plant_gamma @ u[None]
+    step[4:8, 4:8] = estimator_phi
+    step[4:8] += estimator_gamma[:, :1] @ u[None]
+    step[4:8, 11:12] += estimator_gamma[:, 1:2]  # the shown angle
+    step[4:8, 0:4] += estimator_gamma[:, 2:3] @ AXIS_C[1:2]  # the position, every step
+    step[8:11, 8:11] = servo_phi
+    step[8:11, 0:4] = servo_gamma @ AXIS_C[1:2]
+    step[11, 11] = 1.0
+    period = np.linalg.matrix_power(step, FRAME_STEPS)
+    period[11] = 0.0
+    period[11, 0] = 1.0  # the frame taken at the start of this period, shown in the next
+    return period
+
+
+def test_servo_transition_is_the_matrix_exponential():
+    for omega in (0.0, 1e-5, 0.7, 2.0, 4.0, 60.0):
+        for h in (1e-3, 8e-3, 0.05):
+            phi, gamma = zoh(*servo_matrices(omega), h)
+            s1, s2, s3 = servo_transition(omega, h)
+            c = 1.0 - omega**2 * s2
+            ours = np.array([[1.0, s1, s2], [0.0, c, s1], [0.0, -(omega**2) * s1, c]])
+            np.testing.assert_allclose(ours, phi, rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose([s3, s2, s1], gamma[:, 0], rtol=1e-11, atol=1e-20)
+
+
+def test_schedule_is_the_lqr_gain_at_every_grid_point():
+    gains = design()
+    Q = np.diag(Q_DIAG)
+    R = np.diag(R_DIAG)
+    for i, omega in enumerate(omega_grid(gains["omega_max"])):
+        A_bar, B_bar = augmented_matrices(omega=omega)
+        P = scipy.linalg.solve_continuous_are(A_bar, B_bar, Q, R)
+        K = np.linalg.solve(R, B_bar.T @ P)
+        np.testing.assert_allclose(gains["K_table_x"][i], K[0, [0, 1, 2, 6, 7, 8, 9]], rtol=1e-6)
+        np.testing.assert_allclose(
+            gains["K_table_y"][i], K[1, [3, 4, 5, 10, 11, 12, 13]], rtol=1e-6
+        )
+        np.testing.assert_allclose(K[0, [3, 4, 5, 10, 11, 12, 13]], 0.0, atol=1e-6)
+    np.testing.assert_allclose(law().gains(gains["omega_max"])[0], gains["K_table_x"][-1])
+
+
+def test_loop_is_stable_at_every_scheduled_omega_without_delay():
+    slowest = max(
+        np.linalg.eigvals(axis_loop(axis, omega)[0]).real.max()
+        for omega in scheduled_omegas()
+        for axis in (0, 1)
+    )
+    assert slowest < -0.05  # 1/s
+
+
+def test_loop_is_stable_at_every_scheduled_omega_with_camera_sampling_and_delay():
+    radius = max(
+        np.abs(np.linalg.eigvals(camera_period_map(axis, omega))).max()
+        for omega in scheduled_omegas()
+        for axis in (0, 1)
+    )
+    assert radius < math.exp(-0.05 * FRAME_STEPS * H)
+
+
+@pytest.mark.parametrize("omega", [0.0, 0.5, 1.4, 2.0, 3.3])
+def test_internal_model_gives_zero_steady_state_error_for_constant_and_circle(omega):
+    """Regulator equations of the linear loop driven by r = c and by r = R cos(omega t).
+
+    With the exosystem ``w' = S w``, ``r = Q w``, the steady state is ``z = Pi w`` with
+    ``Pi S = F Pi + G Q`` (Sylvester); its error ``E Pi - Q`` must vanish.
+    """
+    for axis in (0, 1):
+        F, G, E = axis_loop(axis, omega)
+        exosystems = [(np.zeros((1, 1)), np.ones((1, 1)))]  # the constant
+        if omega > 0.0:
+            exosystems.append((np.array([[0.0, -omega], [omega, 0.0]]), np.array([[1.0, 0.0]])))
+        for S, Q_r in exosystems:
+            Pi = scipy.linalg.solve_sylvester(-F, S, G @ Q_r)
+            assert np.abs(E @ Pi - Q_r).max() < 1e-9
+        # A circle the internal model does not hold leaves an error (the test can fail).
+        other = omega + 0.3
+        S = np.array([[0.0, -other], [other, 0.0]])
+        Pi = scipy.linalg.solve_sylvester(-F, S, G @ np.array([[1.0, 0.0]]))
+        assert np.abs(E @ Pi - np.array([[1.0, 0.0]])).max() > 1e-3
+
+
+def test_law_runs_the_loop_the_camera_model_analyses():
+    """The law on the linear x axis, camera frames 8 ms late, against the period map."""
+    controller = law()
+    controller.reset()
+    A, B = axis_matrices(*AXES[0])
+    plant_phi, plant_gamma = zoh(A, B, H)
+    state = np.array([math.radians(1.72), 0.0, 0.0, 0.0])  # 4.2.1.5
+    start = np.concatenate((state, np.zeros(8)))  # nothing shown before the first frame
+    shown = frame = 0.0
+    periods = 50
+    for k in range(FRAME_STEPS * periods):
+        if k % FRAME_STEPS == 0:
+            shown, frame = frame, state[0]
+        V_x, _ = controller.step(shown, 0.0, state[2], 0.0, 0.0, 0.0, H)
+        state = plant_phi @ state + plant_gamma[:, 0] * V_x
+    expected = np.linalg.matrix_power(camera_period_map(0, 0.0), periods) @ start
+    np.testing.assert_allclose(state, expected[:4], rtol=0, atol=1e-6 * np.abs(expected).max())
+
+
+def test_omega_follows_the_reference_in_every_phase():
+    """0 on the hold and the ramp; the circle's omega, lagging by T omega' when it varies."""
+    for omega_rate in (0.0, 0.01):  # circle_ramp.yaml, circle_ramp_varying.yaml (4.2.2.5)
+        p = ReferenceParameters(omega=2.0 if omega_rate == 0.0 else 0.5, omega_rate=omega_rate)
+        controller = law()
+        controller.reset()
+        for k in range(round(120.0 / H) + 1):
+            t = k * H
+            controller.step(0.0, 0.0, 0.0, 0.0, *reference(t, p), H)
+            if k % 1000 == 0 and 10.0 < t <= 30.0:
+                assert controller.omega == 0.0
+            if k % 1000 == 0 and t >= 35.0:
+                # The turn is the mean over the last step (h/2 late), the discrete
+                # low-pass lags a ramp by T - h/2: together T omega'.
+                expected = p.omega + omega_rate * (t - 30.0 - OMEGA_FILTER_TIME)
+                assert controller.omega == pytest.approx(expected, abs=2e-6)
+
+
+@functools.cache
+def fmu_run(controller: str):
+    return run_scenario(SCENARIOS / "circle_ramp.yaml", controller=controller, write=False)
+
+
+def test_universal_tracking_holds_the_ramp_end_and_follows_the_circle_through_the_fmus():
+    """circle_ramp.yaml through the FMUs, camera in image mode (Table 4.1, 4.2.2.5)."""
+    result = fmu_run("universal_tracking")
+    c = result.columns
+    assert not result.metrics["fell"]
+    assert c["time"][-1] == pytest.approx(120.0)
+    time = c["time"]
+    error = np.hypot(c["plant.x"] - c["reference.r_x"], c["plant.y"] - c["reference.r_y"])
+    hold = (time >= 20.0) & (time <= 30.0)  # at (R, 0) = (0.05, 0)
+    assert np.sqrt(np.mean(error[hold] ** 2)) < 1e-3
+    assert np.sqrt(np.mean(error[time >= 60.0] ** 2)) <= 0.6e-3
+    robust = fmu_run("robust_tracking").metrics
+    for voltage in ("max_abs_V_x", "max_abs_V_y"):
+        assert result.metrics[voltage] <= 1.5 * robust[voltage]
