@@ -29,7 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from controllers.estimator import NOMINAL_PLANT, EstimatedLaw, design_estimator
-from controllers.linear_model import NominalPlant, plant_matrices
+from controllers.linear_model import NominalPlant, axis_matrices, plant_matrices
 from controllers.state_feedback import ESTIMATOR_Q_DIAG, ESTIMATOR_R_DIAG, POSITION_C
 
 #: Number of angular velocities of the gain schedule, 0 to ``omega_max`` evenly.
@@ -124,6 +124,38 @@ def axis_gains(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return K[0, own[0]], K[1, own[1]]
 
 
+def circle_steady_state(A: np.ndarray, B: np.ndarray, omega: float):
+    """Steady state of one axis on the circle: the regulator equations of the exosystem.
+
+    On a circle about the centre at ``omega`` an axis's reference and its derivative over
+    omega, ``w = (r, r' / omega)``, obey ``w' = S w`` with ``S = omega [[0, 1], [-1, 0]]``
+    (4.94)/(4.95); the plant follows it with zero error from ``x = Pi w``, ``u = Gamma w``
+    where ``A Pi + B Gamma = Pi S`` and ``C Pi = [1, 0]`` (C the cart position).  At
+    omega = 0 this is the cart standing at r with the pendulum upright, ``Gamma = 0``.
+
+    Parameters
+    ----------
+    A : array_like, shape (4, 4)
+    B : array_like, shape (4, 1)
+        Axis model of (4.42).
+    omega : float
+        [rad/s]
+
+    Returns
+    -------
+    Pi : ndarray, shape (4, 2)
+    Gamma : ndarray, shape (2,)
+        [V/m]
+    """
+    S = omega * np.array([[0.0, 1.0], [-1.0, 0.0]])
+    position = np.array([[0.0, 0.0, 1.0, 0.0]])
+    # Unknowns (Pi column by column, Gamma): 8 equations of the dynamics, 2 of the output.
+    dynamics = np.hstack((np.kron(np.eye(2), A) - np.kron(S.T, np.eye(4)), np.kron(np.eye(2), B)))
+    output = np.hstack((np.kron(np.eye(2), position), np.zeros((2, 2))))
+    solution = np.linalg.solve(np.vstack((dynamics, output)), [0.0] * 8 + [1.0, 0.0])
+    return solution[:8].reshape(2, 4).T, solution[8:]
+
+
 def design_universal_tracking(
     plant: NominalPlant = NOMINAL_PLANT,
     omega_max: float = OMEGA_MAX,
@@ -151,7 +183,10 @@ def design_universal_tracking(
     dict
         ``K_table_x`` and ``K_table_y`` (N_OMEGA, 7): row i is the gain of the x (y) axis
         at ``omega_grid(omega_max)[i]`` on (eta, eta', eta'', angle, angle rate, position,
-        velocity); ``omega_max`` [rad/s]; ``L`` (8, 4).
+        velocity); ``K_r_table_x`` and ``K_r_table_y`` (N_OMEGA, 2): the reference gains
+        ``Gamma + K_x Pi`` of :func:`circle_steady_state` on ``(r, r' / omega)`` of the
+        axis [V/m] (at omega = 0 the position gain, the K_r of (4.78));
+        ``omega_max`` [rad/s]; ``L`` (8, 4).
     """
     import control  # design time only: the FMUs import this module without python-control
 
@@ -160,13 +195,23 @@ def design_universal_tracking(
     Q, R = np.diag(np.asarray(Q_diag, dtype=float)), np.diag(np.asarray(R_diag, dtype=float))
     if Q.shape != (N_STATES, N_STATES) or R.shape != (2, 2):
         raise ValueError(f"Q_diag needs {N_STATES} and R_diag 2 entries, got {len(Q)}, {len(R)}")
-    rows = []
+    axes = (
+        axis_matrices(plant.tau_x, plant.K_x, plant.l, plant.g),
+        axis_matrices(plant.tau_y, plant.K_y, plant.l, plant.g),
+    )
+    gains: tuple[list, list] = ([], [])
+    reference_gains: tuple[list, list] = ([], [])
     for omega in omega_grid(omega_max):
         K, _, _ = control.lqr(*augmented_matrices(plant, float(omega)), Q, R)
-        rows.append(axis_gains(K))
+        for axis, K_axis in enumerate(axis_gains(K)):
+            Pi, Gamma = circle_steady_state(*axes[axis], float(omega))
+            gains[axis].append(K_axis)
+            reference_gains[axis].append(Gamma + K_axis[SERVO_ORDER:] @ Pi)
     return {
-        "K_table_x": np.array([row[0] for row in rows]),
-        "K_table_y": np.array([row[1] for row in rows]),
+        "K_table_x": np.array(gains[0]),
+        "K_table_y": np.array(gains[1]),
+        "K_r_table_x": np.array(reference_gains[0]),
+        "K_r_table_y": np.array(reference_gains[1]),
         "omega_max": float(omega_max),
         "L": design_estimator(plant, estimator_Q_diag, estimator_R_diag),
     }
@@ -245,16 +290,22 @@ class UniversalTrackingLaw(EstimatedLaw):
         self,
         K_table_x,
         K_table_y,
+        K_r_table_x,
+        K_r_table_y,
         omega_max: float,
         L,
         omega_filter_time: float = OMEGA_FILTER_TIME,
         plant: NominalPlant = NOMINAL_PLANT,
     ):
-        tables = [np.asarray(K, dtype=float) for K in (K_table_x, K_table_y)]
-        if any(table.shape != (N_OMEGA, 7) for table in tables):
+        # One table per axis: the 7 feedback gains, then the 2 reference gains of a row.
+        tables = [
+            np.hstack((np.asarray(K, dtype=float), np.asarray(K_r, dtype=float)))
+            for K, K_r in ((K_table_x, K_r_table_x), (K_table_y, K_r_table_y))
+        ]
+        if any(table.shape != (N_OMEGA, 9) for table in tables):
             raise ValueError(
-                f"K_table_x and K_table_y must be ({N_OMEGA}, 7), got "
-                f"{tables[0].shape}, {tables[1].shape}"
+                f"K_table_x, K_table_y must be ({N_OMEGA}, 7) and K_r_table_x, K_r_table_y "
+                f"({N_OMEGA}, 2), got {tables[0].shape}, {tables[1].shape} together"
             )
         if not (omega_max > 0.0 and omega_filter_time > 0.0):
             raise ValueError(
@@ -284,9 +335,10 @@ class UniversalTrackingLaw(EstimatedLaw):
         self._r_x = self._r_y = 0.0
 
     def gains(self, omega: float) -> tuple[np.ndarray, np.ndarray]:
-        """Interpolated gains ``(K_x, K_y)``, each shape (7,), at ``|omega|`` [rad/s].
+        """Interpolated gains ``(K_x, K_y)``, each shape (9,), at ``|omega|`` [rad/s].
 
-        Order of each: (eta, eta', eta'', angle, angle rate, position, velocity).
+        Order of each: the feedback gains on (eta, eta', eta'', angle, angle rate,
+        position, velocity), then the reference gains on (r, r' / omega) of the axis.
         """
         grid = omega_grid(self.omega_max)
         w = min(abs(omega), self.omega_max)
@@ -320,19 +372,26 @@ class UniversalTrackingLaw(EstimatedLaw):
         e, g, k, m = ey.angle, ey.angle_rate, ey.position, ey.velocity
         n0, n1, n2 = self.eta_x, self.eta_x_dot, self.eta_x_ddot
         p0, p1, p2 = self.eta_y, self.eta_y_dot, self.eta_y_ddot
+        # (r, r' / omega) of each axis on a circle about the centre (4.94)/(4.95).
+        turn_sign = 1.0 if self.omega >= 0.0 else -1.0
+        q_x, q_y = -turn_sign * r_y, turn_sign * r_x
         Kx, Dx, Ky, Dy = self._rows_x[i], self._slopes_x[i], self._rows_y[i], self._slopes_y[i]
-        V_x = -(
-            Kx[0] * n0 + Kx[1] * n1 + Kx[2] * n2 + Kx[3] * a + Kx[4] * b + Kx[5] * c + Kx[6] * d
+        V_x = (
+            Kx[7] * r_x + Kx[8] * q_x
+            - Kx[0] * n0 - Kx[1] * n1 - Kx[2] * n2 - Kx[3] * a - Kx[4] * b - Kx[5] * c - Kx[6] * d
             + f * (
-                Dx[0] * n0 + Dx[1] * n1 + Dx[2] * n2 + Dx[3] * a + Dx[4] * b + Dx[5] * c
-                + Dx[6] * d
+                Dx[7] * r_x + Dx[8] * q_x
+                - Dx[0] * n0 - Dx[1] * n1 - Dx[2] * n2 - Dx[3] * a - Dx[4] * b - Dx[5] * c
+                - Dx[6] * d
             )
         )  # fmt: skip
-        V_y = -(
-            Ky[0] * p0 + Ky[1] * p1 + Ky[2] * p2 + Ky[3] * e + Ky[4] * g + Ky[5] * k + Ky[6] * m
+        V_y = (
+            Ky[7] * r_y + Ky[8] * q_y
+            - Ky[0] * p0 - Ky[1] * p1 - Ky[2] * p2 - Ky[3] * e - Ky[4] * g - Ky[5] * k - Ky[6] * m
             + f * (
-                Dy[0] * p0 + Dy[1] * p1 + Dy[2] * p2 + Dy[3] * e + Dy[4] * g + Dy[5] * k
-                + Dy[6] * m
+                Dy[7] * r_y + Dy[8] * q_y
+                - Dy[0] * p0 - Dy[1] * p1 - Dy[2] * p2 - Dy[3] * e - Dy[4] * g - Dy[5] * k
+                - Dy[6] * m
             )
         )  # fmt: skip
         ex.update(V_x, psi, x, h)

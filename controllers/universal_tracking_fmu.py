@@ -22,6 +22,16 @@ def _gain_table(axis: str) -> tuple[Variable, ...]:
     )
 
 
+def _reference_gain_table(axis: str) -> tuple[Variable, ...]:
+    return matrix_parameter(
+        f"K_r_table_{axis}",
+        (N_OMEGA, 2),
+        "",
+        f"{axis}-axis reference gains at the omega of row i on (r, r' / omega) of the "
+        "circle's steady state (at omega = 0 the K_r of (4.78))",
+    )
+
+
 class UniversalTracking(ControllerSlave):
     """u = -K(omega) (eta, xhat); the build bakes ``design_universal_tracking()``."""
 
@@ -33,6 +43,8 @@ class UniversalTracking(ControllerSlave):
     parameters = (
         _gain_table("x")
         + _gain_table("y")
+        + _reference_gain_table("x")
+        + _reference_gain_table("y")
         + ESTIMATOR_GAIN
         + (
             Variable(
@@ -59,5 +71,11 @@ class UniversalTracking(ControllerSlave):
 
     def make_law(self) -> UniversalTrackingLaw:
         return UniversalTrackingLaw(
-            self.K_table_x, self.K_table_y, self.omega_max, self.L, self.omega_filter_time
+            self.K_table_x,
+            self.K_table_y,
+            self.K_r_table_x,
+            self.K_r_table_y,
+            self.omega_max,
+            self.L,
+            self.omega_filter_time,
         )

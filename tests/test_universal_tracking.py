@@ -41,7 +41,12 @@ def design():
 def law() -> UniversalTrackingLaw:
     gains = design()
     return UniversalTrackingLaw(
-        gains["K_table_x"], gains["K_table_y"], gains["omega_max"], gains["L"]
+        gains["K_table_x"],
+        gains["K_table_y"],
+        gains["K_r_table_x"],
+        gains["K_r_table_y"],
+        gains["omega_max"],
+        gains["L"],
     )
 
 
@@ -50,26 +55,31 @@ def scheduled_omegas() -> np.ndarray:
     return np.linspace(0.0, design()["omega_max"], 5 * (N_OMEGA - 1) + 1)
 
 
-def axis_loop(axis: int, omega: float):
+def axis_loop(axis: int, omega: float, feedforward: bool = True, tau_scale: float = 1.0):
     """Continuous closed loop of one axis, state (plant 4, estimate 4, servo 3).
 
-    Returns the matrix of ``z' = F z + G r`` and the row ``E`` of ``e = E z - r``.
+    The input is the axis's ``(r, r' / omega)``; ``tau_scale`` scales the plant's motor
+    time constant away from the estimator's model.
+
+    Returns the matrices of ``z' = F z + G (r, r' / omega)`` and the row ``E`` of the
+    error ``e = E z - r``.
     """
-    A, B = axis_matrices(*AXES[axis])
+    tau, K_motor = AXES[axis]
+    A_plant, B_plant = axis_matrices(tau * tau_scale, K_motor)
+    A, B = axis_matrices(tau, K_motor)
     L = axis_gain(design()["L"], axis)
     K = law().gains(omega)[axis]
-    k_eta, k_x = K[:3], K[3:]
+    k_eta, k_x, k_r = K[:3], K[3:7], K[7:] if feedforward else np.zeros(2)
     A_tilde, B_tilde = servo_matrices(omega)
     position = AXIS_C[1:2]
     F = np.block(
         [
-            [A, -B @ k_x[None], -B @ k_eta[None]],
+            [A_plant, -B_plant @ k_x[None], -B_plant @ k_eta[None]],
             [L @ AXIS_C, A - L @ AXIS_C - B @ k_x[None], -B @ k_eta[None]],
             [B_tilde @ position, np.zeros((3, 4)), A_tilde],
         ]
     )
-    G = np.zeros((11, 1))
-    G[8:] = -B_tilde
+    G = np.vstack((B_plant @ k_r[None], B @ k_r[None], np.hstack((-B_tilde, np.zeros((3, 1))))))
     E = np.hstack((position, np.zeros((1, 7))))
     return F, G, E
 
@@ -96,7 +106,7 @@ def camera_period_map(axis: int, omega: float) -> np.ndarray:
     estimator_phi, estimator_gamma = zoh(A - L @ AXIS_C, np.hstack((B, L)), H)
     servo_phi, servo_gamma = zoh(*servo_matrices(omega), H)
     step = np.zeros((12, 12))
-    u = -np.concatenate((np.zeros(4), K[3:], K[:3], [0.0]))  # u as a row of the state
+    u = -np.concatenate((np.zeros(4), K[3:7], K[:3], [0.0]))  # u as a row of the state
     step[:4, :4] = plant_phi
     step[:4] += plant_gamma @ u[None]
     step[4:8, 4:8] = estimator_phi
@@ -136,7 +146,8 @@ def test_schedule_is_the_lqr_gain_at_every_grid_point():
             gains["K_table_y"][i], K[1, [3, 4, 5, 10, 11, 12, 13]], rtol=1e-6
         )
         np.testing.assert_allclose(K[0, [3, 4, 5, 10, 11, 12, 13]], 0.0, atol=1e-6)
-    np.testing.assert_allclose(law().gains(gains["omega_max"])[0], gains["K_table_x"][-1])
+    last = np.concatenate((gains["K_table_x"][-1], gains["K_r_table_x"][-1]))
+    np.testing.assert_allclose(law().gains(gains["omega_max"])[0], last)
 
 
 def test_loop_is_stable_at_every_scheduled_omega_without_delay():
@@ -157,26 +168,54 @@ def test_loop_is_stable_at_every_scheduled_omega_with_camera_sampling_and_delay(
     assert radius < math.exp(-0.05 * FRAME_STEPS * H)
 
 
+def steady_state_error(F, G, E, S, W) -> float:
+    """Largest steady-state error of the loop driven by ``w' = S w``, ``(r, r'/omega) = W w``.
+
+    The regulator equations: the steady state is ``z = Pi w`` with ``Pi S = F Pi + G W``
+    (Sylvester); its error is ``(E Pi - W[0]) w``.
+    """
+    Pi = scipy.linalg.solve_sylvester(-F, S, G @ W)
+    return float(np.abs(E @ Pi - W[:1]).max())
+
+
+#: Exosystems of Table 4.1: the constant, and the circle (r, r'/omega) = (cos, -sin).
+CONSTANT = (np.zeros((1, 1)), np.array([[1.0], [0.0]]))
+
+
+def circle(omega: float) -> tuple[np.ndarray, np.ndarray]:
+    return omega * np.array([[0.0, 1.0], [-1.0, 0.0]]), np.eye(2)
+
+
 @pytest.mark.parametrize("omega", [0.0, 0.5, 1.4, 2.0, 3.3])
 def test_internal_model_gives_zero_steady_state_error_for_constant_and_circle(omega):
-    """Regulator equations of the linear loop driven by r = c and by r = R cos(omega t).
-
-    With the exosystem ``w' = S w``, ``r = Q w``, the steady state is ``z = Pi w`` with
-    ``Pi S = F Pi + G Q`` (Sylvester); its error ``E Pi - Q`` must vanish.
-    """
+    """Zero error for r = c and r = R cos(omega t) with the schedule at omega, also
+    without the reference gains and with the plant's motor 30 % slower than the model's."""
+    exosystems = [CONSTANT] + ([circle(omega)] if omega > 0.0 else [])
     for axis in (0, 1):
-        F, G, E = axis_loop(axis, omega)
-        exosystems = [(np.zeros((1, 1)), np.ones((1, 1)))]  # the constant
-        if omega > 0.0:
-            exosystems.append((np.array([[0.0, -omega], [omega, 0.0]]), np.array([[1.0, 0.0]])))
-        for S, Q_r in exosystems:
-            Pi = scipy.linalg.solve_sylvester(-F, S, G @ Q_r)
-            assert np.abs(E @ Pi - Q_r).max() < 1e-9
+        for loop in (
+            axis_loop(axis, omega),
+            axis_loop(axis, omega, feedforward=False),
+            axis_loop(axis, omega, tau_scale=1.3),
+        ):
+            assert np.linalg.eigvals(loop[0]).real.max() < 0.0
+            for S, W in exosystems:
+                assert steady_state_error(*loop, S, W) < 1e-9
         # A circle the internal model does not hold leaves an error (the test can fail).
-        other = omega + 0.3
-        S = np.array([[0.0, -other], [other, 0.0]])
-        Pi = scipy.linalg.solve_sylvester(-F, S, G @ np.array([[1.0, 0.0]]))
-        assert np.abs(E @ Pi - np.array([[1.0, 0.0]])).max() > 1e-3
+        loop = axis_loop(axis, omega, feedforward=False)
+        assert steady_state_error(*loop, *circle(omega + 0.3)) > 1e-3
+
+
+def test_reference_gains_alone_track_the_circle_of_the_nominal_model():
+    """The regulator equations' reference gains give zero error without the servo's help
+    on the nominal model (servo states stay at zero), and not on a perturbed one."""
+    for axis in (0, 1):
+        F, G, E = axis_loop(axis, 2.0)
+        S, W = circle(2.0)
+        Pi = scipy.linalg.solve_sylvester(-F, S, G @ W)
+        assert np.abs(Pi[8:]).max() < 1e-9  # the servo is not needed
+        F, G, E = axis_loop(axis, 2.0, tau_scale=1.3)
+        Pi = scipy.linalg.solve_sylvester(-F, S, G @ W)
+        assert np.abs(Pi[8:]).max() > 1e-6  # it is when the plant differs
 
 
 def test_law_runs_the_loop_the_camera_model_analyses():
