@@ -324,6 +324,8 @@ class UniversalTrackingLaw(EstimatedLaw):
         super().__init__(L, plant)
         self._h = 0.0
         self._filter_gain = 0.0
+        self._servo_omega = math.nan
+        self._servo = (0.0, 0.0, 0.0)
         self.reset()
 
     def reset(self) -> None:
@@ -357,6 +359,7 @@ class UniversalTrackingLaw(EstimatedLaw):
         """
         if h != self._h:
             self._filter_gain, self._h = -math.expm1(-h / self._filter_time), h
+            self._servo_omega = math.nan  # the servo transition is recomputed for this h
         # The reference's turn since the last step: omega = (r_x r_y' - r_y r_x') / |r|^2.
         turn = math.atan2(self._r_x * r_y - self._r_y * r_x, self._r_x * r_x + self._r_y * r_y)
         self._r_x, self._r_y = r_x, r_y
@@ -396,7 +399,9 @@ class UniversalTrackingLaw(EstimatedLaw):
         )  # fmt: skip
         ex.update(V_x, psi, x, h)
         ey.update(V_y, vartheta, y, h)
-        s1, s2, s3 = servo_transition(w, h)
+        if w != self._servo_omega:  # constant on the hold and the ramp (omega = 0)
+            self._servo, self._servo_omega = servo_transition(w, h), w
+        s1, s2, s3 = self._servo
         w2 = w * w
         cos_wh = 1.0 - w2 * s2
         e_x, e_y = x - r_x, y - r_y  # (4.33)
