@@ -14,7 +14,10 @@ reference's own angular velocity about the table centre, the rate of its polar a
 ``(r_x r_y' - r_y r_x') / (r_x^2 + r_y^2)``, taken from the one-step turn of the
 reference and low-pass filtered: 0 on the hold and the ramp, omega on the circle.  The
 LQR gains of the 14-state augmented system ((4.98) with these servo-compensators) are
-designed on a uniform grid of omega and interpolated linearly at run time.
+designed on a uniform grid of omega and interpolated linearly at run time, together with
+reference gains from the circle's steady state (the regulator equations; at omega = 0
+the K_r of (4.78)), so that the servo-compensators only correct what the nominal model
+misses (camera bias, nonlinearity) instead of building up the whole circle.
 
 The constant mode is the null space of ``A~`` at every omega, so the servo state that
 holds the cart at (R, 0) stays an equilibrium when omega switches to the circle's: the
@@ -37,8 +40,11 @@ N_OMEGA = 17
 #: Largest scheduled angular velocity [rad/s]: twice the circle of 4.2.2.5.
 OMEGA_MAX = 4.0
 #: State weights for the state order (eta_x, eta_x', eta_x'', eta_y, eta_y', eta_y'',
-#: psi, psi_dot, x, x_dot, vartheta, ..., y_dot): eta' carries 4.2.2.3's servo weight
-#: 1e4 (it is the servo state of (4.96)/(4.97)), the plant states those of 4.2.2.3.
+#: psi, psi_dot, x, x_dot, vartheta, ..., y_dot).  eta' is the servo state of
+#: (4.96)/(4.97) (eta' = e / (s^2 + omega^2)), weighted half of 4.2.2.3's 1e4, eta (one
+#: more integral, the constant mode) 1e3: at omega = 0 the internal model is a triple
+#: integrator, and 4.2.2.3's weights there drive the start from 1.72 deg (4.2.1.5) to
+#: 1.8 times robust_tracking's peak voltages.  The plant states keep 4.2.2.3's weights.
 Q_DIAG = (1e3, 5e3, 0.0, 1e3, 5e3, 0.0) + tuple(1e3 * q for q in (1, 0, 1, 0, 1, 0, 1, 0))
 #: Input weights of 4.2.2.3.
 R_DIAG = (0.0038, 0.0038)
@@ -164,7 +170,7 @@ def design_universal_tracking(
     estimator_Q_diag: Sequence[float] = ESTIMATOR_Q_DIAG,
     estimator_R_diag: Sequence[float] = ESTIMATOR_R_DIAG,
 ) -> dict[str, np.ndarray | float]:
-    """Gain schedule of the universal tracker: LQR on (4.98) at every omega of the grid.
+    """Gain schedule of the universal tracker: LQR on (4.98) and reference gains per omega.
 
     Parameters
     ----------
