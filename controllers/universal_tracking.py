@@ -41,11 +41,11 @@ N_OMEGA = 17
 OMEGA_MAX = 4.0
 #: State weights for the state order (eta_x, eta_x', eta_x'', eta_y, eta_y', eta_y'',
 #: psi, psi_dot, x, x_dot, vartheta, ..., y_dot).  eta' is the servo state of
-#: (4.96)/(4.97) (eta' = e / (s^2 + omega^2)), weighted half of 4.2.2.3's 1e4, eta (one
-#: more integral, the constant mode) 1e3: at omega = 0 the internal model is a triple
-#: integrator, and 4.2.2.3's weights there drive the start from 1.72 deg (4.2.1.5) to
-#: 1.8 (x) and 2.0 (y) times robust_tracking's peak voltages.  The plant states keep
-#: 4.2.2.3's weights.
+#: (4.96)/(4.97) (eta' = e / (s^2 + omega^2)), eta one more integral (the constant mode).
+#: 4.2.2.3's servo weight 1e4 on both would, at omega = 0 where the internal model is a
+#: triple integrator, drive the start from 1.72 deg (4.2.1.5) to 1.8 (x) and 2.0 (y)
+#: times robust_tracking's peak voltages; 5e3 and 1e3 keep them below 1.35 times.  The
+#: plant states keep 4.2.2.3's weights.
 Q_DIAG = (1e3, 5e3, 0.0, 1e3, 5e3, 0.0) + tuple(1e3 * q for q in (1, 0, 1, 0, 1, 0, 1, 0))
 #: Input weights of 4.2.2.3.
 R_DIAG = (0.0038, 0.0038)
