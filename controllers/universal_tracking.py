@@ -131,7 +131,9 @@ def axis_gains(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return K[0, own[0]], K[1, own[1]]
 
 
-def circle_steady_state(A: np.ndarray, B: np.ndarray, omega: float):
+def circle_steady_state(
+    A: np.ndarray, B: np.ndarray, omega: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Steady state of one axis on the circle: the regulator equations of the exosystem.
 
     On a circle about the centre at ``omega`` an axis's reference and its derivative over
@@ -261,15 +263,18 @@ def servo_transition(omega: float, h: float) -> tuple[float, float, float]:
 
 
 class UniversalTrackingLaw(EstimatedLaw):
-    """``u = -K_x(omega) xhat - K_eta(omega) eta`` (4.37) with omega scheduled on the reference.
+    """``u = -K_x xhat - K_eta eta + K_r w`` (4.37), the gains scheduled on the reference's omega.
 
     At every step: the reference's angular velocity is updated from its turn since the
     last step, ``atan2(r_prev x r, r_prev . r) / h`` (limited to ``omega_max``), through
     a first-order low-pass of time constant ``omega_filter_time``; the gains at that
     omega are interpolated linearly in the tables; the voltages come from the current
-    estimate and servo states; then the estimators advance with those voltages and the
-    measurements, and the servo states by :func:`servo_transition` at that omega with
-    the position errors ``x - r_x``, ``y - r_y`` (4.33), all held over the step.
+    estimate and servo states and from the reference ``w = (r, r' / omega)`` of each
+    axis on a circle about the centre, ``(r_x, -r_y)`` and ``(r_y, r_x)`` (the second
+    entries' signs flipped for a clockwise turn); then the estimators advance with those
+    voltages and the measurements, and the servo states by :func:`servo_transition` at
+    that omega with the position errors ``x - r_x``, ``y - r_y`` (4.33), all held over
+    the step.
 
     Filtering omega rather than r' keeps the estimate unbiased on a circle: the polar
     rate of a low-passed r' is ``omega / (1 + (omega T)^2)``, that of the turn omega.
@@ -277,7 +282,9 @@ class UniversalTrackingLaw(EstimatedLaw):
     Parameters
     ----------
     K_table_x, K_table_y : array_like, shape (N_OMEGA, 7)
-        Gain schedule of :func:`design_universal_tracking`.
+        Feedback gain schedule of :func:`design_universal_tracking`.
+    K_r_table_x, K_r_table_y : array_like, shape (N_OMEGA, 2)
+        Reference gain schedule of :func:`design_universal_tracking` [V/m].
     omega_max : float
         Angular velocity of the last table row [rad/s]; the rows are evenly spaced from 0.
     L : array_like, shape (8, 4)

@@ -274,3 +274,27 @@ def test_universal_tracking_holds_the_ramp_end_and_follows_the_circle_through_th
     robust = fmu_run("robust_tracking").metrics
     for voltage in ("max_abs_V_x", "max_abs_V_y"):
         assert result.metrics[voltage] <= 1.5 * robust[voltage]
+
+
+@pytest.mark.parametrize("turn", [1.0, -1.0])
+def test_follows_the_circle_both_ways_on_the_nonlinear_plant(turn):
+    """Counter-clockwise and clockwise circles at 2 rad/s, true angles 8 ms late.
+
+    The reference gains carry the circle, so the servo states stay small (with the sign
+    of the clockwise turn wrong they grow about 50 times larger).
+    """
+    from tests.test_lqr_controllers import camera_loop
+
+    controller = law()
+    controller.reset()
+
+    def circle_path(t):  # (4.94)/(4.95), R = 0.05 m
+        return 0.05 * math.cos(2.0 * t), turn * 0.05 * math.sin(2.0 * t)
+
+    time, states, refs = camera_loop(controller, 25.0, circle_path)
+    last = time > 20.0
+    error = np.hypot(*(states[last][:, [2, 6]] - refs[last]).T)
+    assert controller.omega == pytest.approx(2.0 * turn, rel=1e-6)
+    assert np.sqrt(np.mean(error**2)) < 1e-4
+    servo = (controller.eta_x_dot, controller.eta_x_ddot, controller.eta_y_dot)
+    assert max(map(abs, servo + (controller.eta_y_ddot,))) < 5e-3
