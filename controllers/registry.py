@@ -24,6 +24,10 @@ from pendulum3d.controllers.state_feedback import (
     design_state_feedback,
     design_state_feedback_tracking,
 )
+from pendulum3d.controllers.universal_tracking import (
+    UniversalTrackingLaw,
+    design_universal_tracking,
+)
 
 PROBLEMS = ("regulation", "tracking")
 
@@ -45,7 +49,8 @@ class ControllerInfo:
         The control law, with ``reset()`` and
         ``step(psi, vartheta, x, y, r_x, r_y, h) -> (V_x, V_y)``.
     section : str
-        Thesis section that defines the controller.
+        Thesis section that defines the controller (or, for those beyond the thesis, the
+        section whose method it extends: 6.2 for ``mpc``, 4.1.3 for ``universal_tracking``).
     problem : {"regulation", "tracking"}
         The control problem of 4.2 the controller was designed for.
     title : str
@@ -121,5 +126,14 @@ CONTROLLERS: dict[str, ControllerInfo] = {
             "Non-linear-MRAC",
         ),
         ControllerInfo("mpc", "Mpc", design_mpc, MpcLaw, "6.2", "tracking", "MPC"),
+        ControllerInfo(
+            "universal_tracking",
+            "UniversalTracking",
+            design_universal_tracking,
+            UniversalTrackingLaw,
+            "4.1.3",
+            "tracking",
+            "Universal Tracking",
+        ),
     )
 }

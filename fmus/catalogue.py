@@ -84,9 +84,13 @@ def slave_classes() -> dict[str, type]:
     from pendulum3d.fmus.StateFeedbackTracking.pendulum3d_state_feedback_tracking import (
         StateFeedbackTracking,
     )
+    from pendulum3d.fmus.UniversalTracking.pendulum3d_universal_tracking import (
+        UniversalTracking,
+    )
 
     classes = (
         Pendulum3D, Camera, Reference, Pid, StateFeedback, FeedbackLinearization, Mrac,
         StateFeedbackTracking, MracTracking, RobustTracking, FeedbackLinearizationMrac, Mpc,
+        UniversalTracking,
     )  # fmt: skip
     return {slave.__name__: slave for slave in classes}

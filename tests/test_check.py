@@ -45,7 +45,7 @@ def shipped(fmu_dir) -> dict[str, Path]:
 
 
 def test_check_passes_on_every_fmu_we_ship(shipped, capsys):
-    assert set(shipped) == set(FMUS)  # plant, camera, reference, eight controllers
+    assert set(shipped) == set(FMUS)  # plant, camera, reference and every controller of the registry
     assert main(["check"]) == 0
     table = capsys.readouterr().out
     for identifier in shipped:
