@@ -271,10 +271,35 @@ class EstimatedLaw:
         Estimator gain (4.48).
     plant : NominalPlant
         Model the estimators integrate.
+
+    Attributes
+    ----------
+    delay_compensated : bool
+        Whether :meth:`compensate_delay` replaced the estimators by predictors.
     """
 
     def __init__(self, L, plant: NominalPlant = NOMINAL_PLANT):
         self._x_axis, self._y_axis = axis_estimators(L, plant)
+        self._design = (L, plant)
+        self.delay_compensated = False
+
+    def compensate_delay(self, delay: float) -> None:
+        """Run the estimators at the camera's capture instant and predict to the present.
+
+        From now on the law acts on the state predicted over the camera delay (thesis 6.2)
+        by :class:`controllers.prediction.DelayCompensatedEstimator`; the estimates start
+        again at the upright equilibrium.
+
+        Parameters
+        ----------
+        delay : float
+            Camera delay from capture to visible measurement [s], a whole multiple of
+            the step the law is called with.
+        """
+        from controllers.prediction import delay_compensated_estimators  # imports this module
+
+        self._x_axis, self._y_axis = delay_compensated_estimators(*self._design, delay)
+        self.delay_compensated = True
 
     def _parts(self) -> tuple:
         return (self._x_axis, self._y_axis)

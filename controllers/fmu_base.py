@@ -28,6 +28,36 @@ ESTIMATOR_GAIN: tuple[Variable, ...] = matrix_parameter(
     "L", (8, 4), "", "estimator gain (4.48), printed transposed in the thesis"
 )
 
+#: The delay compensation of thesis 6.2, the same on every controller FMU (declared after
+#: each controller's own parameters, so that their value references stay as they were).
+PREDICTION_PARAMETERS: tuple[Variable, ...] = (
+    Variable(
+        "predict",
+        "parameter",
+        False,
+        description="predict the estimated state over the camera delay (thesis 6.2): "
+        "estimator (4.48) at the capture instant, model (4.42) and past inputs to the present",
+    ),
+    Variable(
+        "camera_delay",
+        "parameter",
+        0.008,
+        "s",
+        "the camera's delay from capture to measurement (6.2); a whole multiple of the step",
+        minimum=0.0,
+        maximum=1.0,
+    ),
+    Variable(
+        "camera_period",
+        "parameter",
+        0.008,
+        "s",
+        "the camera's sampling period (6.2)",
+        minimum=1e-4,
+        maximum=1.0,
+    ),
+)
+
 
 class ControllerSlave(ModelSlave):
     """Thin shell: builds the pure control law at initialisation and calls it every step.
@@ -41,13 +71,17 @@ class ControllerSlave(ModelSlave):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        cls.variables = CONTROLLER_INPUTS + CONTROLLER_OUTPUTS + cls.parameters
+        cls.variables = (
+            CONTROLLER_INPUTS + CONTROLLER_OUTPUTS + cls.parameters + PREDICTION_PARAMETERS
+        )
 
     def make_law(self):
         raise NotImplementedError
 
     def exit_initialization_mode(self):
         self.law = self.make_law()
+        if self.predict:
+            self.law.compensate_delay(self.camera_delay)
         self._step = self.law.step
 
     def do_step(self, current_time: float, step_size: float) -> bool:

@@ -174,10 +174,16 @@ class PidLaw(EstimatedLaw):
     def step(
         self, psi: float, vartheta: float, x: float, y: float, r_x: float, r_y: float, h: float
     ) -> tuple[float, float]:
-        """Voltages (V_x, V_y) [V] over the next ``h`` [s]."""
+        """Voltages (V_x, V_y) [V] over the next ``h`` [s].
+
+        The angle loops act on the measured angles, or with :meth:`compensate_delay` on
+        the angles predicted to the present.
+        """
         ex, ey = self._x_axis, self._y_axis
-        V_x = self._x_law.step(psi, ex.angle_rate, x, ex.velocity, r_x, h)
-        V_y = self._y_law.step(vartheta, ey.angle_rate, y, ey.velocity, r_y, h)
+        angle_x = ex.angle if self.delay_compensated else psi
+        angle_y = ey.angle if self.delay_compensated else vartheta
+        V_x = self._x_law.step(angle_x, ex.angle_rate, x, ex.velocity, r_x, h)
+        V_y = self._y_law.step(angle_y, ey.angle_rate, y, ey.velocity, r_y, h)
         ex.update(V_x, psi, x, h)
         ey.update(V_y, vartheta, y, h)
         return V_x, V_y

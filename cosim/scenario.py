@@ -23,6 +23,7 @@ import yaml
 
 from controllers.registry import CONTROLLERS
 from cosim.build import fmu_specs
+from cosim.slave import variable_kind
 from cosim.system import interface_of
 
 INSTANCES = ("plant", "camera", "reference", "controller")
@@ -126,7 +127,7 @@ def parameter_table(model_identifier: str) -> dict[str, Parameter]:
         _TABLE_CACHE[model_identifier] = {
             v.name: Parameter(
                 v.name,
-                "String" if isinstance(v.start, str) else "Real",
+                variable_kind(v).__name__,  # "Real", "String" or "Boolean"
                 v.unit,
                 v.minimum,
                 v.maximum,

@@ -8,6 +8,7 @@ the standard library and pythonfmu.
 What the glue adds to pythonfmu:
 
 * units on every Real variable and the matching ``<UnitDefinitions>``;
+* Boolean parameters (a ``bool`` start value), beside Real and String variables;
 * ``<InitialUnknowns>`` listing every output, which pythonfmu leaves out although FMI 2.0
   requires it for outputs whose ``initial`` is ``calculated``;
 * matrix parameters ``K[i,j]`` following the structured naming convention;
@@ -28,7 +29,7 @@ from pathlib import Path
 from typing import ClassVar
 from xml.etree.ElementTree import Element, SubElement
 
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real, String
 from pythonfmu.enums import Fmi2Status
 
 #: SI base-unit exponents of every unit used by the FMUs (FMI 2.0 ``<BaseUnit>``).
@@ -64,8 +65,9 @@ class Variable:
     name : str
         FMI name, e.g. ``"psi"`` or ``"K[1,3]"``.
     causality : {"input", "output", "parameter", "local"}
-    start : float or str
-        Start value (inputs, parameters); outputs have ``initial="calculated"``.
+    start : float, str or bool
+        Start value (inputs, parameters); outputs have ``initial="calculated"``.  Its
+        type gives the FMI type: ``float`` Real, ``str`` String, ``bool`` Boolean.
     unit : str
         Key of :data:`UNITS` (``""`` for none).
     description : str
@@ -80,7 +82,7 @@ class Variable:
 
     name: str
     causality: str
-    start: float | str = 0.0
+    start: float | str | bool = 0.0
     unit: str = ""
     description: str = ""
     variability: str | None = None
@@ -92,6 +94,13 @@ class Variable:
     def attribute(self) -> str:
         """Python attribute that holds the value (``K[1,3]`` is held by ``K``)."""
         return self.name.split("[", 1)[0]
+
+
+def variable_kind(variable: Variable) -> type[Real] | type[String] | type[Boolean]:
+    """The pythonfmu variable type of ``variable``, from the type of its start value."""
+    if isinstance(variable.start, bool):
+        return Boolean
+    return String if isinstance(variable.start, str) else Real
 
 
 def matrix_parameter(
@@ -263,7 +272,7 @@ class ModelSlave(Fmi2Slave):
             variability = Fmi2Variability[variable.variability]
         elif causality == Fmi2Causality.parameter:
             variability = Fmi2Variability.fixed
-        elif isinstance(variable.start, str):
+        elif isinstance(variable.start, str | bool):
             variability = Fmi2Variability.discrete
         else:
             variability = Fmi2Variability.continuous
@@ -276,7 +285,7 @@ class ModelSlave(Fmi2Slave):
         else:
             getter = partial(getattr, self, variable.name)
             setter = partial(setattr, self, variable.name)
-        kind = String if isinstance(variable.start, str) else Real
+        kind = variable_kind(variable)
         description = variable.description
         if variable.choices:
             description = f"{description} (one of: {', '.join(variable.choices)})".strip()

@@ -1,0 +1,230 @@
+"""Compensation of the camera's delay by state prediction (thesis 6.2).
+
+The camera measures the angles every ``period`` and each measurement reaches the
+controller ``delay`` after its capture (camera/model.py), so at time ``t`` the held
+measurement is the frame captured at ``floor((t - delay) / period) * period``.  Seen at
+the delayed time ``tau = t - delay`` that is an undelayed sample-and-hold.  The
+prediction stage therefore
+
+1. runs the estimator (4.48) of each axis at ``tau``: it advances with the input and the
+   cart position of ``tau`` (both kept in fixed-size histories) and the measurement
+   visible now, which belongs to ``tau``;
+2. brings its estimate from ``tau`` to the present with the design model (4.42) and the
+   inputs applied since:
+   ``x(t) = Phi^N xhat(tau) + sum_k Phi^(N-1-k) Gamma u(tau + k h)``, ``N = delay / h``,
+   with ``Phi``, ``Gamma`` the exact zero-order-hold transition over one step ``h``.
+
+This is the state predictor of finite-spectrum assignment (Manitius and Olbrot 1979), the
+state-space form of the Smith predictor: on the linear model with exact parameters the
+loop has the poles of the undelayed loop whatever the delay.  The sum is evaluated as
+written (a finite impulse response over the last ``N`` inputs), not by the recursion
+``x+ = Phi x + Gamma u + ...``, which would integrate rounding errors through the unstable
+pendulum pole ``sqrt(g/l)``.
+
+Every law of :mod:`controllers` uses the estimator (4.48) on the linear model (4.42), the
+nonlinear (4.2.1.3, 4.2.2.4) and adaptive (4.2.1.4, 4.2.2.2) laws included, so one
+predictor on that model serves all of them (:meth:`controllers.estimator.EstimatedLaw.
+compensate_delay`): the laws receive the predicted state in place of the estimate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from operator import mul
+
+import numpy as np
+
+from controllers.estimator import NOMINAL_PLANT, AxisEstimator, axis_gain
+from controllers.linear_model import NominalPlant, axis_matrices
+
+__all__ = [
+    "DelayCompensatedEstimator",
+    "delay_compensated_estimators",
+    "delay_steps",
+    "zero_order_hold",
+]
+
+#: Norm of ``M h / 2^s`` below which the Taylor series of ``exp`` is summed (then squared).
+_TAYLOR_NORM = 0.5
+#: Terms of that series: 0.5^19 / 19! < 1e-22, below double precision.
+_TAYLOR_TERMS = 18
+#: Relative tolerance on ``delay / h`` being a whole number.
+_WHOLE_TOLERANCE = 1e-9
+
+
+def zero_order_hold(F: np.ndarray, G: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact transition of ``z' = F z + G w`` over ``h`` with ``w`` held (zero-order hold).
+
+    ``exp([[F, G], [0, 0]] h) = [[Phi, Gamma], [0, I]]``, the matrix exponential by
+    scaling and squaring of its Taylor series (NumPy only: the FMUs have no SciPy).
+
+    Parameters
+    ----------
+    F : array_like, shape (n, n)
+    G : array_like, shape (n, m)
+    h : float
+        Step [s], >= 0.
+
+    Returns
+    -------
+    Phi : ndarray, shape (n, n)
+    Gamma : ndarray, shape (n, m)
+    """
+    if not h >= 0.0:
+        raise ValueError(f"step must be >= 0, got {h}")
+    F = np.asarray(F, dtype=float)
+    G = np.asarray(G, dtype=float).reshape(F.shape[0], -1)
+    n, m = G.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = F * h, G * h
+    norm = float(np.max(np.sum(np.abs(M), axis=1)))  # infinity norm
+    squarings = max(0, math.ceil(math.log2(norm / _TAYLOR_NORM))) if norm > 0.0 else 0
+    M /= 2.0**squarings
+    term = np.eye(n + m)
+    exponential = term.copy()
+    for k in range(1, _TAYLOR_TERMS + 1):
+        term = term @ M / k
+        exponential += term
+    for _ in range(squarings):
+        exponential = exponential @ exponential
+    return exponential[:n, :n], exponential[:n, n:]
+
+
+def delay_steps(delay: float, h: float) -> int:
+    """``delay / h`` as a whole number of steps.
+
+    Raises
+    ------
+    ValueError
+        If ``delay`` is negative or not a whole multiple of ``h``.
+    """
+    if delay < 0.0 or not h > 0.0:
+        raise ValueError(f"need delay >= 0 and step > 0, got {delay} and {h}")
+    steps = round(delay / h)
+    if abs(delay / h - steps) > _WHOLE_TOLERANCE * max(1.0, steps):
+        raise ValueError(
+            f"the prediction needs camera_delay = {delay:g} s to be a whole multiple of the "
+            f"step {h:g} s"
+        )
+    return steps
+
+
+def _floats(matrix: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(float(v) for v in row) for row in matrix)
+
+
+class DelayCompensatedEstimator:
+    """The estimator (4.48) of one axis at the capture instant, predicted to the present.
+
+    A drop-in replacement of :class:`controllers.estimator.AxisEstimator`: the control
+    laws read ``angle``, ``angle_rate``, ``position``, ``velocity`` (here the predicted
+    present state) and call :meth:`update` once per step.
+
+    Parameters
+    ----------
+    A : array_like, shape (4, 4)
+        Axis model of (4.42) (:func:`controllers.linear_model.axis_matrices`).
+    B : array_like, shape (4, 1)
+        Input matrix for the motor voltage [V].
+    L : array_like, shape (4, 2)
+        Estimator gain of the axis (4.48).
+    delay : float
+        Camera delay from capture to visible measurement [s] (6.2); a whole multiple of
+        the step the law is called with.
+
+    Attributes
+    ----------
+    angle, angle_rate, position, velocity : float
+        Predicted present state [rad, rad/s, m, m/s].
+    delayed : AxisEstimator
+        The estimator (4.48) running at the capture instant ``t - delay``.
+    """
+
+    def __init__(self, A, B, L, delay: float):
+        self._A = np.asarray(A, dtype=float).reshape(4, 4)
+        self._B = np.asarray(B, dtype=float).reshape(4, 1)
+        self.delayed = AxisEstimator(self._A, self._B, L)
+        if not delay >= 0.0:
+            raise ValueError(f"camera delay must be >= 0, got {delay}")
+        self.delay = float(delay)
+        self._h = 0.0
+        self._inputs: deque[float] = deque()
+        self._positions: deque[float] = deque()
+        self._rows: tuple[tuple[float, ...], ...] = ()  # Phi^N
+        self._weights: tuple[tuple[float, ...], ...] = ()  # Phi^(N-j) Gamma per history slot
+        self.reset()
+
+    def reset(self) -> None:
+        """Estimate at the upright equilibrium at the table centre, histories cleared."""
+        self.delayed.reset()
+        self._inputs.clear()
+        self._positions.clear()
+        self._h = 0.0
+        self.angle = 0.0
+        self.angle_rate = 0.0
+        self.position = 0.0
+        self.velocity = 0.0
+
+    def _prepare(self, h: float, position: float) -> None:
+        """Transition rows for step ``h``; histories at rest (``u = 0``, cart at ``position``)."""
+        if self._inputs:
+            raise ValueError(f"the prediction needs a constant step, got {h} after {self._h}")
+        steps = delay_steps(self.delay, h)
+        Phi, Gamma = zero_order_hold(self._A, self._B, h)
+        # Slot 0 of the histories is u(t - delay), already inside the delayed estimate; slot j
+        # (1..N) is u(t - delay + j h), which reaches the present through Phi^(N-j) Gamma.
+        powers = []  # Gamma, Phi Gamma, .., Phi^(N-1) Gamma
+        response = Gamma[:, 0]
+        for _ in range(steps):
+            powers.append(response)
+            response = Phi @ response
+        self._weights = _floats(np.column_stack([np.zeros(4), *powers[::-1]]))
+        self._rows = _floats(np.linalg.matrix_power(Phi, steps))
+        self._inputs = deque([0.0] * (steps + 1), maxlen=steps + 1)
+        self._positions = deque([float(position)] * (steps + 1), maxlen=steps + 1)
+        self._h = h
+
+    def update(self, u: float, angle: float, position: float, h: float) -> None:
+        """Advance by ``h`` [s]: the delayed estimate with its inputs, then predict to now.
+
+        Parameters
+        ----------
+        u : float
+            Motor voltage applied over the step [V].
+        angle : float
+            Measured angle visible now (captured ``delay`` or more before) [rad].
+        position : float
+            Measured cart position now [m] (not delayed: the stepper-motor count).
+        h : float
+            Step size [s]; constant over a run.
+        """
+        if h != self._h:
+            self._prepare(h, position)
+        inputs, positions = self._inputs, self._positions
+        inputs.append(u)  # drops u(t - delay - h): slot 0 is now u(t - delay)
+        positions.append(position)
+        delayed = self.delayed
+        delayed.update(inputs[0], angle, positions[0], h)
+        a, b, c, d = delayed.angle, delayed.angle_rate, delayed.position, delayed.velocity
+        (r0, r1, r2, r3), (w0, w1, w2, w3) = self._rows, self._weights
+        self.angle = r0[0] * a + r0[1] * b + r0[2] * c + r0[3] * d + sum(map(mul, w0, inputs))
+        self.angle_rate = r1[0] * a + r1[1] * b + r1[2] * c + r1[3] * d + sum(map(mul, w1, inputs))
+        self.position = r2[0] * a + r2[1] * b + r2[2] * c + r2[3] * d + sum(map(mul, w2, inputs))
+        self.velocity = r3[0] * a + r3[1] * b + r3[2] * c + r3[3] * d + sum(map(mul, w3, inputs))
+
+
+def delay_compensated_estimators(
+    L, plant: NominalPlant = NOMINAL_PLANT, delay: float = 0.008
+) -> tuple[DelayCompensatedEstimator, DelayCompensatedEstimator]:
+    """The x-axis and y-axis predictors for the (8, 4) gain ``L`` (4.48) and ``delay`` [s].
+
+    The counterpart of :func:`controllers.estimator.axis_estimators`; 0.008 s is the
+    camera's delay of 6.2.
+    """
+    A_x, B_x = axis_matrices(plant.tau_x, plant.K_x, plant.l, plant.g)
+    A_y, B_y = axis_matrices(plant.tau_y, plant.K_y, plant.l, plant.g)
+    return (
+        DelayCompensatedEstimator(A_x, B_x, axis_gain(L, 0), delay),
+        DelayCompensatedEstimator(A_y, B_y, axis_gain(L, 1), delay),
+    )
