@@ -204,8 +204,16 @@ class DelayCompensatedEstimator:
         inputs, positions = self._inputs, self._positions
         inputs.append(u)  # drops u(t - delay - h): slot 0 is now u(t - delay)
         positions.append(position)
-        delayed = self.delayed
-        delayed.update(inputs[0], angle, positions[0], h)
+        self.delayed.update(inputs[0], angle, positions[0], h)
+        self.predict()
+
+    def predict(self) -> None:
+        """Bring the delayed estimate to the present with the inputs applied since.
+
+        ``x(t) = Phi^N xhat(t - delay) + sum_j Phi^(N-j) Gamma u(t - delay + j h)``; called by
+        :meth:`update` (the histories hold the inputs up to the present step).
+        """
+        delayed, inputs = self.delayed, self._inputs
         a, b, c, d = delayed.angle, delayed.angle_rate, delayed.position, delayed.velocity
         (r0, r1, r2, r3), (w0, w1, w2, w3) = self._rows, self._weights
         self.angle = r0[0] * a + r0[1] * b + r0[2] * c + r0[3] * d + sum(map(mul, w0, inputs))

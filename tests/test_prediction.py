@@ -1,0 +1,217 @@
+"""Delay compensation (thesis 6.2): exact prediction, identity when off, closed-loop gain."""
+
+from __future__ import annotations
+
+import importlib
+import math
+import xml.etree.ElementTree as ElementTree
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from controllers.estimator import design_estimator
+from controllers.linear_model import NominalPlant, axis_matrices
+from controllers.prediction import (
+    DelayCompensatedEstimator,
+    delay_steps,
+    zero_order_hold,
+)
+from controllers.registry import CONTROLLERS
+from controllers.state_feedback import lqr_gain
+from cosim.build import baked_parameters, fmu_specs
+from cosim.run import run_scenario
+from cosim.scenario import ScenarioError, load_scenario, parameter_table
+
+H = 0.001  # [s], the master step (4.2.1.5)
+PLANT = NominalPlant()
+
+
+def _augmented_step(A: np.ndarray, B: np.ndarray, h: float) -> np.ndarray:
+    """``exp([[A, B], [0, 0]] h)`` with SciPy: the exact step of state and held input."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    return scipy.linalg.expm(M * h)
+
+
+def _x_axis():
+    A, B = axis_matrices(PLANT.tau_x, PLANT.K_x, PLANT.l, PLANT.g)
+    return A, B, design_estimator(PLANT)[:4, :2]
+
+
+def _delayed_state(estimator: DelayCompensatedEstimator) -> np.ndarray:
+    d = estimator.delayed
+    return np.array([d.angle, d.angle_rate, d.position, d.velocity])
+
+
+def _predicted_state(estimator: DelayCompensatedEstimator) -> np.ndarray:
+    e = estimator
+    return np.array([e.angle, e.angle_rate, e.position, e.velocity])
+
+
+def test_zero_order_hold_is_the_matrix_exponential():
+    rng = np.random.default_rng(3)
+    F, G = rng.normal(size=(5, 5)) * 40.0, rng.normal(size=(5, 2))  # norm >> 1: squarings
+    Phi, Gamma = zero_order_hold(F, G, 0.05)
+    exact = _augmented_step(F, G, 0.05)
+    np.testing.assert_allclose(Phi, exact[:5, :5], rtol=1e-11, atol=1e-11 * np.abs(Phi).max())
+    np.testing.assert_allclose(Gamma, exact[:5, 5:], rtol=1e-11, atol=1e-11 * np.abs(Gamma).max())
+    Phi, Gamma = zero_order_hold(F, G, 0.0)
+    assert np.array_equal(Phi, np.eye(5)) and not Gamma.any()
+
+
+def test_delay_must_be_whole_steps():
+    assert delay_steps(0.008, H) == 8 and delay_steps(0.0, H) == 0
+    with pytest.raises(ValueError, match="whole multiple"):
+        delay_steps(0.0085, H)
+    with pytest.raises(ValueError, match=">= 0"):
+        DelayCompensatedEstimator(*_x_axis(), delay=-0.001)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.001, 0.008, 0.04])
+def test_prediction_is_the_exact_propagation_of_the_delayed_estimate(delay):
+    """After every step: prediction = expm steps of the delayed estimate with the inputs
+    applied since its instant."""
+    A, B, L = _x_axis()
+    estimator = DelayCompensatedEstimator(A, B, L, delay)
+    step = _augmented_step(A, B, H)
+    n = round(delay / H)
+    rng = np.random.default_rng(7)
+    inputs = [0.0] * n  # none before t = 0
+    for k in range(300):
+        u = float(rng.normal(0.0, 5.0))
+        angle = 0.02 * math.sin(3.0 * (k // 8) * 0.008)  # held for 8 steps, like the camera
+        estimator.update(u, angle, 0.01 * math.sin(0.7 * k * H), H)
+        inputs.append(u)
+        state = _delayed_state(estimator)
+        for applied in inputs[len(inputs) - n :]:  # u(t - delay + h) .. u(t)
+            state = (step @ np.append(state, applied))[:4]
+        scale = max(1.0, float(np.abs(state).max()))
+        np.testing.assert_allclose(_predicted_state(estimator), state, rtol=0, atol=1e-12 * scale)
+
+
+def test_prediction_of_a_delayed_linear_plant_is_its_true_present_state():
+    """Linear axis (4.42) under LQR on the prediction with a pure 40 ms delay: fed the
+    plant's true state at the capture instant (a converged estimator), the prediction is
+    the true present state, and the loop balances as without delay (finite-spectrum
+    assignment)."""
+    A, B, L = _x_axis()
+    K = lqr_gain(PLANT)[0, :4]  # the x-axis part of (4.47)
+    delay = 0.04
+    n = round(delay / H)
+    plant_step = _augmented_step(A, B, H)
+    estimator = DelayCompensatedEstimator(A, B, L, delay)
+    x = np.array([math.radians(1.72), 0.0, 0.0, 0.0])  # 4.2.1.5, at t = -delay
+    history = [x]
+    for _ in range(n):  # no input before t = 0, as the predictor assumes
+        x = (plant_step @ np.append(x, 0.0))[:4]
+        history.append(x)
+    for _ in range(2000):
+        u = -float(K @ _predicted_state(estimator))
+        estimator.update(u, history[-n - 1][0], history[-n - 1][2], H)
+        x = (plant_step @ np.append(x, u))[:4]
+        history.append(x)
+        d = estimator.delayed  # a perfect estimator (4.48) at the capture instant
+        d.angle, d.angle_rate, d.position, d.velocity = (float(v) for v in history[-n - 1])
+        estimator.predict()
+        np.testing.assert_allclose(_predicted_state(estimator), x, rtol=0, atol=1e-12)
+    assert abs(x[0]) < 0.01 * math.radians(1.72)  # balanced: within 1 % after 2 s
+
+
+def _shell(controller: str, **values):
+    """A controller FMU shell with its baked gains and ``values``, initialised."""
+    spec = fmu_specs()[CONTROLLERS[controller].model_identifier]
+    module = importlib.import_module(spec.script.removesuffix(".py").replace("/", "."))
+    shell = getattr(module, spec.model_identifier)(instance_name="controller")
+    setters = {variable.name: variable.setter for variable in shell.vars.values()}
+    for name, value in {**baked_parameters(spec), **values}.items():
+        setters[name](value)
+    shell.setup_experiment(0.0, None, None)
+    shell.enter_initialization_mode()
+    shell.exit_initialization_mode()
+    return shell
+
+
+def _recorded_inputs(steps: int = 1500) -> list[tuple[float, ...]]:
+    """Camera angles held over 8 ms, cart positions and a reference moving in 1 ms steps."""
+    rng = np.random.default_rng(11)
+    held = np.repeat(rng.normal(0.0, 0.01, size=(steps // 8 + 1, 2)), 8, axis=0)
+    t = np.arange(steps) * H
+    return [
+        (held[k, 0], held[k, 1], 0.01 * math.sin(t[k]), -0.01 * math.sin(2 * t[k]),
+         0.02 * t[k], 0.0)
+        for k in range(steps)
+    ]  # fmt: skip
+
+
+def _outputs(shell, inputs) -> list[tuple[float, float]]:
+    outputs = []
+    for k, (psi, vartheta, x, y, r_x, r_y) in enumerate(inputs):
+        shell.psi, shell.vartheta, shell.x, shell.y, shell.r_x, shell.r_y = (
+            psi, vartheta, x, y, r_x, r_y
+        )  # fmt: skip
+        assert shell.do_step(k * H, H)
+        outputs.append((shell.V_x, shell.V_y))
+    return outputs
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_without_prediction_the_law_is_unchanged(controller):
+    inputs = _recorded_inputs()
+    shell = _shell(controller)
+    assert shell.predict is False and not shell.law.delay_compensated
+    law = _shell(controller).make_law()  # the law as the shell builds it, stepped directly
+    expected = [law.step(*values, H) for values in inputs]
+    assert _outputs(shell, inputs) == expected  # bit-identical
+    assert np.ptp(np.array(expected)) > 1.0  # [V]: the law acted
+    if controller != "pid":  # PID's angle loops take the prediction, not the measurement
+        # with zero delay the prediction stage is the identity, to the bit
+        assert _outputs(_shell(controller, predict=True, camera_delay=0.0), inputs) == expected
+    delayed = _outputs(_shell(controller, predict=True), inputs)
+    assert np.max(np.abs(np.array(delayed) - np.array(expected))) > 1e-3  # [V]
+
+
+def test_boolean_parameter_in_model_description_and_scenarios():
+    shell = _shell("state_feedback")
+    root = shell.to_xml()
+    node = next(v for v in root.iter("ScalarVariable") if v.get("name") == "predict")
+    assert node.get("causality") == "parameter" and node.find("Boolean").get("start") == "false"
+    ElementTree.tostring(root)  # serialisable
+    reference = int(node.get("valueReference"))
+    shell.set_boolean([reference], [True])
+    assert shell.get_boolean([reference]) == [True]
+    table = parameter_table("StateFeedback")
+    assert table["predict"].kind == "Boolean" and table["camera_delay"].unit == "s"
+    document = {
+        "name": "b",
+        "stop_time": 1.0,
+        "reference": {"kind": "regulation"},
+        "controller": {"name": "pid", "predict": True, "camera_delay": 0.016},
+    }
+    values = load_scenario(document).components["controller"].start_values
+    assert values["predict"] is True and values["camera_delay"] == 0.016
+    document["controller"]["predict"] = "yes"
+    with pytest.raises(ScenarioError, match="true or false"):
+        load_scenario(document)
+
+
+def test_prediction_balances_a_delay_the_plain_estimator_cannot(fmu_dir):
+    """state_feedback on regulation.yaml with 48 ms camera delay: the pendulum falls
+    without prediction and is balanced with it."""
+    document = {
+        "name": "delayed",
+        "stop_time": 10.0,
+        "plant": {"initial": {"psi_deg": 1.72, "vartheta_deg": 1.72}},
+        "camera": {"period": 0.008, "delay": 0.048},
+        "reference": {"kind": "regulation"},
+        "controller": {"name": "state_feedback"},
+    }
+    plain = run_scenario(document, fmu_dir=fmu_dir, write=False)
+    assert plain.metrics["fell"]
+    document["controller"].update(predict=True, camera_delay=0.048, camera_period=0.008)
+    predicted = run_scenario(document, fmu_dir=fmu_dir, write=False)
+    assert not predicted.metrics["fell"]
+    late = predicted.columns["time"] >= 5.0
+    for angle in ("plant.psi", "plant.vartheta"):
+        assert np.max(np.abs(predicted.columns[angle][late])) < math.radians(0.05)
