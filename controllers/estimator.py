@@ -283,7 +283,7 @@ class EstimatedLaw:
         self._design = (L, plant)
         self.delay_compensated = False
 
-    def compensate_delay(self, delay: float) -> None:
+    def compensate_delay(self, delay: float, period: float) -> None:
         """Run the estimators at the camera's capture instant and predict to the present.
 
         From now on the law acts on the state predicted over the camera delay (thesis 6.2)
@@ -292,13 +292,13 @@ class EstimatedLaw:
 
         Parameters
         ----------
-        delay : float
-            Camera delay from capture to visible measurement [s], a whole multiple of
-            the step the law is called with.
+        delay, period : float
+            Camera delay from capture to visible measurement and sampling period [s],
+            whole multiples of the step the law is called with.
         """
         from controllers.prediction import delay_compensated_estimators  # imports this module
 
-        self._x_axis, self._y_axis = delay_compensated_estimators(*self._design, delay)
+        self._x_axis, self._y_axis = delay_compensated_estimators(*self._design, delay, period)
         self.delay_compensated = True
 
     def _parts(self) -> tuple:

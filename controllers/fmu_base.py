@@ -52,7 +52,7 @@ PREDICTION_PARAMETERS: tuple[Variable, ...] = (
         "parameter",
         0.008,
         "s",
-        "the camera's sampling period (6.2)",
+        "the camera's sampling period (6.2); a whole multiple of the step",
         minimum=1e-4,
         maximum=1.0,
     ),
@@ -81,7 +81,7 @@ class ControllerSlave(ModelSlave):
     def exit_initialization_mode(self):
         self.law = self.make_law()
         if self.predict:
-            self.law.compensate_delay(self.camera_delay)
+            self.law.compensate_delay(self.camera_delay, self.camera_period)
         self._step = self.law.step
 
     def do_step(self, current_time: float, step_size: float) -> bool:

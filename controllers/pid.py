@@ -176,12 +176,12 @@ class PidLaw(EstimatedLaw):
     ) -> tuple[float, float]:
         """Voltages (V_x, V_y) [V] over the next ``h`` [s].
 
-        The angle loops act on the measured angles, or with :meth:`compensate_delay` on
-        the angles predicted to the present.
+        The angle loops act on the measured angles; with :meth:`compensate_delay`, on
+        the measured angles brought to the present (``present_measurement``).
         """
         ex, ey = self._x_axis, self._y_axis
-        angle_x = ex.angle if self.delay_compensated else psi
-        angle_y = ey.angle if self.delay_compensated else vartheta
+        angle_x = ex.present_measurement(psi) if self.delay_compensated else psi
+        angle_y = ey.present_measurement(vartheta) if self.delay_compensated else vartheta
         V_x = self._x_law.step(angle_x, ex.angle_rate, x, ex.velocity, r_x, h)
         V_y = self._y_law.step(angle_y, ey.angle_rate, y, ey.velocity, r_y, h)
         ex.update(V_x, psi, x, h)

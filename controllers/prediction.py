@@ -91,21 +91,20 @@ def zero_order_hold(F: np.ndarray, G: np.ndarray, h: float) -> tuple[np.ndarray,
     return exponential[:n, :n], exponential[:n, n:]
 
 
-def delay_steps(delay: float, h: float) -> int:
+def delay_steps(delay: float, h: float, name: str = "camera_delay") -> int:
     """``delay / h`` as a whole number of steps.
 
     Raises
     ------
     ValueError
-        If ``delay`` is negative or not a whole multiple of ``h``.
+        If ``delay`` is negative or not a whole multiple of ``h``; ``name`` names it.
     """
     if delay < 0.0 or not h > 0.0:
-        raise ValueError(f"need delay >= 0 and step > 0, got {delay} and {h}")
+        raise ValueError(f"need {name} >= 0 and step > 0, got {delay} and {h}")
     steps = round(delay / h)
     if abs(delay / h - steps) > _WHOLE_TOLERANCE * max(1.0, steps):
         raise ValueError(
-            f"the prediction needs camera_delay = {delay:g} s to be a whole multiple of the "
-            f"step {h:g} s"
+            f"the prediction needs {name} = {delay:g} s to be a whole multiple of the step {h:g} s"
         )
     return steps
 
@@ -129,26 +128,35 @@ class DelayCompensatedEstimator:
         Input matrix for the motor voltage [V].
     L : array_like, shape (4, 2)
         Estimator gain of the axis (4.48).
-    delay : float
-        Camera delay from capture to visible measurement [s] (6.2); a whole multiple of
-        the step the law is called with.
+    delay, period : float
+        Camera delay from capture to visible measurement and sampling period [s] (6.2);
+        whole multiples of the step the law is called with.  Frames are captured at
+        whole multiples of ``period`` from the law's first step at ``t = 0``
+        (camera/model.py).
 
     Attributes
     ----------
     angle, angle_rate, position, velocity : float
         Predicted present state [rad, rad/s, m, m/s].
+    captured_angle : float
+        The delayed estimate of the angle at the capture instant of the frame visible
+        now [rad] (see :meth:`present_measurement`).
     delayed : AxisEstimator
-        The estimator (4.48) running at the capture instant ``t - delay``.
+        The estimator (4.48) running at ``t - delay``.
     """
 
-    def __init__(self, A, B, L, delay: float):
+    def __init__(self, A, B, L, delay: float, period: float):
         self._A = np.asarray(A, dtype=float).reshape(4, 4)
         self._B = np.asarray(B, dtype=float).reshape(4, 1)
         self.delayed = AxisEstimator(self._A, self._B, L)
         if not delay >= 0.0:
             raise ValueError(f"camera delay must be >= 0, got {delay}")
-        self.delay = float(delay)
+        if not period > 0.0:
+            raise ValueError(f"camera period must be > 0, got {period}")
+        self.delay, self.period = float(delay), float(period)
         self._h = 0.0
+        self._frame_steps = 1  # steps per camera period
+        self._phase = 0  # steps of the delayed instant since its frame's capture
         self._inputs: deque[float] = deque()
         self._positions: deque[float] = deque()
         self._rows: tuple[tuple[float, ...], ...] = ()  # Phi^N
@@ -165,12 +173,15 @@ class DelayCompensatedEstimator:
         self.angle_rate = 0.0
         self.position = 0.0
         self.velocity = 0.0
+        self.captured_angle = 0.0
 
     def _prepare(self, h: float, position: float) -> None:
         """Transition rows for step ``h``; histories at rest (``u = 0``, cart at ``position``)."""
         if self._inputs:
             raise ValueError(f"the prediction needs a constant step, got {h} after {self._h}")
         steps = delay_steps(self.delay, h)
+        self._frame_steps = delay_steps(self.period, h, "camera_period")
+        self._phase = -steps % self._frame_steps  # the delayed instant starts at -delay
         Phi, Gamma = zero_order_hold(self._A, self._B, h)
         # Slot 0 of the histories is u(t - delay), already inside the delayed estimate; slot j
         # (1..N) is u(t - delay + j h), which reaches the present through Phi^(N-j) Gamma.
@@ -204,8 +215,23 @@ class DelayCompensatedEstimator:
         inputs, positions = self._inputs, self._positions
         inputs.append(u)  # drops u(t - delay - h): slot 0 is now u(t - delay)
         positions.append(position)
-        self.delayed.update(inputs[0], angle, positions[0], h)
+        delayed = self.delayed
+        delayed.update(inputs[0], angle, positions[0], h)
+        phase = self._phase + 1
+        if phase == self._frame_steps:  # a capture instant: this frame is visible next step
+            phase = 0
+            self.captured_angle = delayed.angle
+        self._phase = phase
         self.predict()
+
+    def present_measurement(self, angle: float) -> float:
+        """The measured ``angle`` [rad] brought from its capture instant to the present.
+
+        ``angle + angle_hat(t) - angle_hat(t_capture)``: the measurement plus the change
+        the model (4.42) predicts since the frame was taken (the Smith predictor's
+        correction), for laws that act on the measured angle itself (PID, 4.2.1.1).
+        """
+        return angle + self.angle - self.captured_angle
 
     def predict(self) -> None:
         """Bring the delayed estimate to the present with the inputs applied since.
@@ -223,16 +249,16 @@ class DelayCompensatedEstimator:
 
 
 def delay_compensated_estimators(
-    L, plant: NominalPlant = NOMINAL_PLANT, delay: float = 0.008
+    L, plant: NominalPlant = NOMINAL_PLANT, delay: float = 0.008, period: float = 0.008
 ) -> tuple[DelayCompensatedEstimator, DelayCompensatedEstimator]:
-    """The x-axis and y-axis predictors for the (8, 4) gain ``L`` (4.48) and ``delay`` [s].
+    """The x-axis and y-axis predictors for the (8, 4) gain ``L`` (4.48).
 
-    The counterpart of :func:`controllers.estimator.axis_estimators`; 0.008 s is the
-    camera's delay of 6.2.
+    The counterpart of :func:`controllers.estimator.axis_estimators`; ``delay`` and
+    ``period`` [s] are the camera's, 8 ms each in 6.2.
     """
     A_x, B_x = axis_matrices(plant.tau_x, plant.K_x, plant.l, plant.g)
     A_y, B_y = axis_matrices(plant.tau_y, plant.K_y, plant.l, plant.g)
     return (
-        DelayCompensatedEstimator(A_x, B_x, axis_gain(L, 0), delay),
-        DelayCompensatedEstimator(A_y, B_y, axis_gain(L, 1), delay),
+        DelayCompensatedEstimator(A_x, B_x, axis_gain(L, 0), delay, period),
+        DelayCompensatedEstimator(A_y, B_y, axis_gain(L, 1), delay, period),
     )

@@ -66,7 +66,10 @@ def test_delay_must_be_whole_steps():
     with pytest.raises(ValueError, match="whole multiple"):
         delay_steps(0.0085, H)
     with pytest.raises(ValueError, match=">= 0"):
-        DelayCompensatedEstimator(*_x_axis(), delay=-0.001)
+        DelayCompensatedEstimator(*_x_axis(), delay=-0.001, period=0.008)
+    estimator = DelayCompensatedEstimator(*_x_axis(), delay=0.008, period=0.0085)
+    with pytest.raises(ValueError, match="camera_period = 0.0085 s"):
+        estimator.update(0.0, 0.0, 0.0, H)
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.001, 0.008, 0.04])
@@ -74,7 +77,7 @@ def test_prediction_is_the_exact_propagation_of_the_delayed_estimate(delay):
     """After every step: prediction = expm steps of the delayed estimate with the inputs
     applied since its instant."""
     A, B, L = _x_axis()
-    estimator = DelayCompensatedEstimator(A, B, L, delay)
+    estimator = DelayCompensatedEstimator(A, B, L, delay, 0.008)
     step = _augmented_step(A, B, H)
     n = round(delay / H)
     rng = np.random.default_rng(7)
@@ -91,31 +94,48 @@ def test_prediction_is_the_exact_propagation_of_the_delayed_estimate(delay):
         np.testing.assert_allclose(_predicted_state(estimator), state, rtol=0, atol=1e-12 * scale)
 
 
+class _PerfectEstimator:
+    """Stands in for the estimator (4.48) at the capture instant: at every update it
+    takes the true state of the plant at that instant from the plant's history."""
+
+    def __init__(self, history: list[np.ndarray], delay_steps: int):
+        self.history, self.lag = history, delay_steps
+        self.angle, self.angle_rate, self.position, self.velocity = history[0]  # t = -delay
+
+    def update(self, u: float, angle: float, position: float, h: float) -> None:
+        # called at step t before the plant steps: the state at t - delay + h
+        state = self.history[len(self.history) - self.lag]
+        self.angle, self.angle_rate, self.position, self.velocity = (float(v) for v in state)
+
+
 def test_prediction_of_a_delayed_linear_plant_is_its_true_present_state():
-    """Linear axis (4.42) under LQR on the prediction with a pure 40 ms delay: fed the
-    plant's true state at the capture instant (a converged estimator), the prediction is
-    the true present state, and the loop balances as without delay (finite-spectrum
-    assignment)."""
+    """Linear axis (4.42) with a camera of 8 ms period and 40 ms delay, under LQR on the
+    prediction: given the plant's true state at the capture instant (a converged
+    estimator), the prediction is the true present state, the measured angle brought to
+    the present is the true present angle, and the loop balances as without delay
+    (finite-spectrum assignment)."""
     A, B, L = _x_axis()
     K = lqr_gain(PLANT)[0, :4]  # the x-axis part of (4.47)
-    delay = 0.04
-    n = round(delay / H)
+    delay, period = 0.04, 0.008
+    n, every = round(delay / H), round(period / H)
     plant_step = _augmented_step(A, B, H)
-    estimator = DelayCompensatedEstimator(A, B, L, delay)
     x = np.array([math.radians(1.72), 0.0, 0.0, 0.0])  # 4.2.1.5, at t = -delay
     history = [x]
     for _ in range(n):  # no input before t = 0, as the predictor assumes
         x = (plant_step @ np.append(x, 0.0))[:4]
         history.append(x)
-    for _ in range(2000):
+    estimator = DelayCompensatedEstimator(A, B, L, delay, period)
+    estimator.delayed = _PerfectEstimator(history, n)
+    estimator.captured_angle = estimator.delayed.angle  # -delay is a capture instant
+    for k in range(1, 2001):  # k: the step after this one, t = k h
         u = -float(K @ _predicted_state(estimator))
-        estimator.update(u, history[-n - 1][0], history[-n - 1][2], H)
+        estimator.update(u, 0.0, 0.0, H)
         x = (plant_step @ np.append(x, u))[:4]
         history.append(x)
-        d = estimator.delayed  # a perfect estimator (4.48) at the capture instant
-        d.angle, d.angle_rate, d.position, d.velocity = (float(v) for v in history[-n - 1])
-        estimator.predict()
         np.testing.assert_allclose(_predicted_state(estimator), x, rtol=0, atol=1e-12)
+        captured = ((k - n) // every) * every  # capture step of the frame visible at t
+        measured = history[captured + n][0]  # history[i] is the state at (i - n) h
+        assert estimator.present_measurement(measured) == pytest.approx(x[0], abs=1e-12)
     assert abs(x[0]) < 0.01 * math.radians(1.72)  # balanced: within 1 % after 2 s
 
 
