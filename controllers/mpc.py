@@ -636,12 +636,34 @@ class MpcLaw:
                     Q[4:], R[1], P_y, L_y, N, period, V_max),
         )  # fmt: skip
         self._reference = ReferenceExtrapolation(period, omega_max, acceleration_max)
+        self._delay_frames = np.shape(L_x)[0] - 4  # the augmented model's delay states
         self._horizon_times = period * np.arange(N + 1)
         self._omega = math.nan
         self._period = period
         self._h = 0.0
         self._steps_per_frame = 0
         self.reset()
+
+    def compensate_delay(self, delay: float, period: float) -> None:
+        """Check that the camera is the one the model predicts over (thesis 6.2).
+
+        The model already holds the camera's sampling and delay (the angle it measures is
+        ``delay_frames`` frames old, :func:`augmented_axis_model`), so the law always acts on
+        the state predicted to the present and the controllers' ``predict`` adds nothing;
+        a camera of another period or delay is refused instead of mispredicted.
+
+        Parameters
+        ----------
+        delay, period : float
+            The camera's delay from capture to measurement and its sampling period [s].
+        """
+        frames = delay / self._period
+        if abs(period - self._period) > 1e-12 or abs(frames - self._delay_frames) > 1e-9:
+            raise ValueError(
+                f"the mpc model predicts over a camera of period {self._period:g} s and delay "
+                f"{self._delay_frames * self._period:g} s, not {period:g} s and {delay:g} s "
+                "(set controller.period and controller.design.delay_frames)"
+            )
 
     def reset(self) -> None:
         """Filters and the reference history back to their initial values; a frame is due."""

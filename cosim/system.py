@@ -9,6 +9,7 @@ checks and the build.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from pendulum3d.cosim.master import Connection, InstanceSpec, Limit
@@ -42,10 +43,29 @@ CONNECTIONS = tuple(
     )
 )
 
-#: Physical values the camera shares with the plant (the table it sees, its own
-#: inclinations, the rod length for the angles): instance -> (source instance, names).
-#: Copied into the camera's start values unless the scenario sets them on the camera.
-SHARED_PARAMETERS = {"camera": ("plant", ("alpha", "beta", "theta", "gamma", "l"))}
+
+@dataclass(frozen=True)
+class Share:
+    """``target.parameter`` takes the sum of ``source``'s ``source_parameters``.
+
+    One physical value, given once: the scenario sets it on the source (or leaves the
+    source's default) and the target follows, unless the scenario sets it there too.
+    """
+
+    target: str
+    parameter: str
+    source: str
+    source_parameters: tuple[str, ...]
+
+
+#: What the instances share: the camera sees the plant's table, its own inclinations and
+#: the rod length; the controllers' delay compensation (thesis 6.2) knows the camera's
+#: sampling period and its latency (frame delay plus 6.2's transfer delay).
+SHARED_PARAMETERS = (
+    *(Share("camera", name, "plant", (name,)) for name in ("alpha", "beta", "theta", "gamma", "l")),
+    Share("controller", "camera_period", "camera", ("period",)),
+    Share("controller", "camera_delay", "camera", ("delay", "transfer_delay")),
+)
 
 #: The plant's states (scenario ``plant.initial``, FMU parameters ``<state>_0``).
 PLANT_STATES = STATE_NAMES
@@ -82,23 +102,34 @@ def interface_of(instance: str) -> dict[str, str]:
     return needed
 
 
-def share_parameters(start_values: dict[str, dict], foreign: set[str]) -> None:
-    """Copy :data:`SHARED_PARAMETERS` between instances' start values, in place.
+def share_parameters(components: dict, tables: dict[str, dict]) -> None:
+    """Apply :data:`SHARED_PARAMETERS` to the components' start values, in place.
 
     Parameters
     ----------
-    start_values : dict
-        Instance -> parameter name -> value, as the scenario set them.
-    foreign : set of str
-        Instances whose FMU comes from elsewhere: they get nothing copied.
+    components : dict
+        Instance -> :class:`pendulum3d.cosim.scenario.Component`, with the start values the
+        scenario set.
+    tables : dict
+        Instance -> its FMU's parameters (:class:`pendulum3d.cosim.fmu_archive.Parameter`
+        by name, with their defaults).  Only our own FMUs receive shared values, and only
+        parameters they declare.
     """
-    for target, (source, names) in SHARED_PARAMETERS.items():
-        if target in foreign:
+    for share in SHARED_PARAMETERS:
+        target = components[share.target]
+        if target.fmu is not None or share.parameter not in tables[share.target]:
             continue
-        for name in names:
-            value = start_values[source].get(name)
-            if value is not None and name not in start_values[target]:
-                start_values[target][name] = value
+        if share.parameter in target.start_values:
+            continue
+        values = components[share.source].start_values
+        table = tables[share.source]
+        parts = [
+            values[name] if name in values else table[name].default
+            for name in share.source_parameters
+            if name in values or name in table
+        ]
+        if len(parts) == len(share.source_parameters) and None not in parts:
+            target.start_values[share.parameter] = sum(parts) if len(parts) > 1 else parts[0]
 
 
 def fall_limits(fall_limit: float) -> list[Limit]:

@@ -119,11 +119,13 @@ def load_scenario(
     ours = {models[i] for i in INSTANCES if foreign[i] is None}
     built = build_all(fmu_dir, only=ours)
     components: dict[str, Component] = {}
+    tables: dict[str, dict[str, Parameter]] = {}
     for instance in INSTANCES:
         path = foreign[instance] or built[models[instance]]
         model, table = fmu_parameters(
             path, source, f"{instance}.fmu" if foreign[instance] else instance, instance
         )
+        tables[instance] = table
         values = _section(source, instance, sections[instance], table)
         if instance == "controller" and designed:
             missing = sorted(set(designed) - set(table))
@@ -138,12 +140,12 @@ def load_scenario(
                 float(settings["seed"]) if table["seed"].kind == "Real" else settings["seed"]
             )
         components[instance] = Component(model, foreign[instance], values)
-    share_parameters(
-        {name: component.start_values for name, component in components.items()},
-        {name for name in INSTANCES if foreign[name] is not None},
-    )
+    share_parameters(components, tables)
     camera = components["camera"]
-    camera_values = {**_defaults(built, foreign, models, "camera"), **camera.start_values}
+    camera_values = {
+        **{name: parameter.default for name, parameter in tables["camera"].items()},
+        **camera.start_values,
+    }
     if camera_values.get("period") is not None:
         multiple_of_step(source, "camera.period", camera_values["period"], settings["step"])
     camera.period = camera_period(camera_values)
@@ -264,11 +266,3 @@ def _section(source: str, instance: str, section: dict, table: dict[str, Paramet
             raise ScenarioError(source, f"plant.{name}", values[name], "also set in plant.initial")
         values[name] = value
     return values
-
-
-def _defaults(built: dict, foreign: dict, models: dict, instance: str) -> dict:
-    """Default parameter values of ``instance``'s FMU (none for an FMU from elsewhere)."""
-    if foreign[instance] is not None:
-        return {}
-    table = parameter_table(read_description(built[models[instance]]))
-    return {name: parameter.default for name, parameter in table.items()}
