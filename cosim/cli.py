@@ -22,11 +22,12 @@ from pendulum3d.cosim.commands import (
     design,
     export,
     run,
+    sweep,
 )
 from pendulum3d.cosim.commands import list as list_command
 
 #: The subcommands, in the order ``--help`` lists them.
-COMMANDS = (run, build, list_command, design, compare, calibrate, check, export, bench)
+COMMANDS = (run, build, list_command, design, compare, sweep, calibrate, check, export, bench)
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -1,0 +1,217 @@
+"""What runs on a Dask worker: the FMU cache and the task that runs one case.
+
+The client builds the FMUs once and registers :class:`FmuCache` with the FMUs' bytes; Dask
+runs its ``setup`` on every worker, also on one that joins or restarts later, and each
+worker stores each FMU once per content digest (``$COSIM_SWEEP_CACHE``, default
+``<temp>/pendulum3d-sweep-<uid>``; a shared path works too, writes are atomic).
+:func:`run_case` gets a case as plain data, points ``fmu_dir`` at the cached FMUs and has
+the worker's :class:`Runner` process run it, with the case's timeout.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from distributed.diagnostics.plugin import WorkerPlugin
+
+#: How long a new runner may take to import everything before it counts as broken [s].
+RUNNER_START_TIMEOUT_S = 300.0
+
+
+def cache_root() -> Path:
+    """Where this machine's workers keep the FMUs of studies."""
+    default = Path(tempfile.gettempdir()) / f"pendulum3d-sweep-{os.getuid()}"
+    return Path(os.environ.get("COSIM_SWEEP_CACHE", default))
+
+
+def digest_of(data: bytes) -> str:
+    """Content digest of an FMU (SHA-256, hex)."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def _write_atomically(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(handle, "wb") as file:
+        file.write(data)
+    os.replace(temporary, path)
+
+
+class FmuCache(WorkerPlugin):
+    """Stores a study's FMUs on each worker, once per content digest.
+
+    Parameters
+    ----------
+    blobs : dict
+        Content digest -> the FMU's bytes.
+    """
+
+    def __init__(self, blobs: dict[str, bytes]):
+        self.blobs = blobs
+        self.name = "pendulum3d-fmus-" + digest_of("".join(sorted(blobs)).encode())[:16]
+
+    def setup(self, worker=None) -> None:
+        for digest, data in self.blobs.items():
+            path = cache_root() / "blobs" / f"{digest}.fmu"
+            if not path.is_file():
+                _write_atomically(path, data)
+
+
+def fmu_folder(ours: dict[str, str]) -> Path:
+    """A folder holding our FMUs as ``<model identifier>.fmu`` (``run_scenario``'s fmu_dir).
+
+    Parameters
+    ----------
+    ours : dict
+        Model identifier -> content digest, all stored by :class:`FmuCache`.
+    """
+    key = digest_of(repr(sorted(ours.items())).encode())[:16]
+    folder = cache_root() / "sets" / key
+    if folder.is_dir():
+        return folder
+    staging = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=_made(cache_root() / "sets")))
+    for identifier, digest in ours.items():
+        os.link(_blob(digest), staging / f"{identifier}.fmu")
+    try:
+        os.rename(staging, folder)
+    except OSError:  # another worker of this machine was first
+        for path in staging.iterdir():
+            path.unlink()
+        staging.rmdir()
+    return folder
+
+
+def _made(folder: Path) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def _blob(digest: str) -> Path:
+    path = cache_root() / "blobs" / f"{digest}.fmu"
+    if not path.is_file():
+        raise FileNotFoundError(f"FMU {digest[:12]} is not in this worker's cache ({path})")
+    return path
+
+
+class CaseTimeoutError(Exception):
+    """The case did not finish within its timeout."""
+
+
+class RunnerDiedError(Exception):
+    """The runner process ended while running a case (a crash, the OOM killer)."""
+
+
+class Runner:
+    """A :mod:`pendulum3d.cosim.study.runner` process serving cases over two pipes."""
+
+    def __init__(self):
+        from multiprocessing.connection import Connection
+
+        request_read, request_write = os.pipe()
+        reply_read, reply_write = os.pipe()
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "pendulum3d.cosim.study.runner"]
+            + [str(request_read), str(reply_write)],
+            pass_fds=(request_read, reply_write),
+            stdin=subprocess.DEVNULL,
+            stdout=sys.__stderr__.fileno(),  # an FMU's prints go to the worker's log
+            start_new_session=True,  # the terminal's Ctrl-C is for the client, not a case
+        )
+        os.close(request_read)
+        os.close(reply_write)
+        self.requests = Connection(request_write, readable=False)
+        self.replies = Connection(reply_read, writable=False)
+        self._receive(RUNNER_START_TIMEOUT_S)
+
+    def run(self, request: dict, timeout: float) -> dict:
+        """Send one case; its reply, or CaseTimeoutError / RunnerDiedError (runner gone)."""
+        try:
+            self.requests.send_bytes(pickle.dumps(request))
+        except OSError:
+            raise RunnerDiedError(self._ended()) from None
+        return self._receive(timeout)
+
+    def _receive(self, timeout: float) -> dict:
+        try:
+            ready = self.replies.poll(timeout)
+            if ready:
+                return pickle.loads(self.replies.recv_bytes())
+        except (EOFError, OSError):
+            raise RunnerDiedError(self._ended()) from None
+        self.kill()
+        raise CaseTimeoutError(f"no answer within {timeout:g} s")
+
+    def _ended(self) -> str:
+        code = self.process.wait()
+        self.close()
+        if code < 0:
+            return f"the case's process died of signal {signal.Signals(-code).name}"
+        return f"the case's process exited with code {code}"
+
+    def kill(self) -> None:
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        self.process.wait()
+        self.close()
+
+    def close(self) -> None:
+        self.requests.close()
+        self.replies.close()
+
+
+_RUNNER: list[Runner] = []  # this worker process's runner, started by its first case
+_LOCK = threading.Lock()
+
+
+def run_case(payload: dict) -> dict:
+    """Run one case on this worker (the Dask task of a study).
+
+    Parameters
+    ----------
+    payload : dict
+        ``id``; ``document`` (the case's scenario); ``ours`` (model identifier ->
+        digest); ``foreign`` (instance -> digest of its ``fmu:``); ``timeout_s``;
+        ``columns`` (whether to return the trajectories).
+
+    Returns
+    -------
+    dict
+        The runner's reply (:func:`pendulum3d.cosim.study.runner.run_request`) with
+        ``status`` ``timeout`` or ``error`` if the case hung or its process died, and
+        ``wall_time_s``, the case's wall time on the worker.
+    """
+    started = time.perf_counter()
+    document = dict(payload["document"])
+    for instance, digest in payload["foreign"].items():
+        document[instance] = {**document[instance], "fmu": str(_blob(digest))}
+    request = {
+        "document": document,
+        "fmu_dir": str(fmu_folder(payload["ours"])),
+        "columns": payload["columns"],
+    }
+    with _LOCK:  # one case per worker process at a time: pythonfmu shares the interpreter
+        try:
+            if not _RUNNER:
+                _RUNNER.append(Runner())
+            reply = _RUNNER[0].run(request, payload["timeout_s"])
+        except CaseTimeoutError as error:
+            _RUNNER.clear()
+            reply = _failure("timeout", f"timeout: {error}; its process was killed")
+        except RunnerDiedError as error:
+            _RUNNER.clear()
+            reply = _failure("error", str(error))
+    reply["wall_time_s"] = time.perf_counter() - started
+    return reply
+
+
+def _failure(status: str, message: str) -> dict:
+    return {"status": status, "message": message, "metrics": None, "log": [], "run_time_s": None}
