@@ -92,7 +92,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         n_workers=workers or os.cpu_count() or 1,
         threads_per_worker=1,  # one case per process: pythonfmu FMUs share the interpreter
         processes=True,
-        dashboard_address=None,
+        dashboard_address=":0",  # a free port (its HTTP server runs even without a dashboard)
         silence_logs=logging.ERROR,
     )
     client = Client(cluster)

@@ -348,15 +348,13 @@ def _sample_spec(source: str, value: Any, grid: dict) -> tuple[int, int, dict]:
 
 
 def _draw(sampled: dict, n: int, seed: int) -> list[dict]:
-    """``n`` random cases: one column of draws per key, in the study's order."""
+    """``n`` random cases, drawn case by case (the first ``k`` do not depend on ``n``)."""
     generator = np.random.default_rng(seed)
-    columns = {}
-    for key, (kind, first, second) in sampled.items():
-        if kind == "uniform":
-            columns[key] = generator.uniform(first, second, n)
-        else:
-            columns[key] = generator.normal(first, second, n)
-    return [{key: float(column[i]) for key, column in columns.items()} for i in range(n)]
+    draw = {"uniform": generator.uniform, "normal": generator.normal}
+    return [
+        {key: float(draw[kind](first, second)) for key, (kind, first, second) in sampled.items()}
+        for _ in range(n)
+    ]
 
 
 def _metric_names(source: str, value: Any) -> list[str]:
