@@ -1,0 +1,103 @@
+"""``cosim sweep --scheduler``: a real Dask cluster (``dask scheduler``, two ``dask worker``)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pendulum3d.cosim.study.table import CSV
+
+from .test_sweep import METRICS, assert_rows_equal_cosim_run, base_scenario, read_table, write_study
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("dask") is None, reason="the dask command line (distributed) is not installed"
+)
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _start(*arguments, log) -> subprocess.Popen:
+    """A ``dask`` process in its own session, so that it can be killed with its children."""
+    return subprocess.Popen(
+        ["dask", *arguments], stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+    )
+
+
+def _kill(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait(timeout=30)
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """A scheduler and two single-threaded workers on localhost, on free ports."""
+    address = f"tcp://127.0.0.1:{free_port()}"
+    log = open(tmp_path / "dask.log", "w")  # noqa: SIM115 (closed below)
+    scheduler = _start(
+        "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
+        "--dashboard-address", f"127.0.0.1:{free_port()}", log=log,
+    )  # fmt: skip
+    worker = ["worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"]
+    workers = [_start(*worker, "--name", f"w{i}", log=log) for i in range(2)]
+    from distributed import Client
+
+    with Client(address, timeout=60) as client:
+        client.wait_for_workers(2, timeout=120)
+    try:
+        yield address, workers
+    finally:
+        for process in [*workers, scheduler]:
+            _kill(process)
+        log.close()
+
+
+def test_a_study_survives_a_killed_worker_and_equals_cosim_run(tmp_path, cluster):
+    address, workers = cluster
+    base_scenario(tmp_path, stop_time=3.0)
+    path = write_study(
+        tmp_path,
+        {
+            "scenario": "base.yaml",
+            "controllers": ["pid", "state_feedback"],
+            "vary": {"camera.delay": {"start": 0.008, "stop": 0.032, "step": 0.008}},
+            "metrics": METRICS,
+        },
+    )
+    out = tmp_path / "out"
+    sweep = subprocess.Popen(
+        [sys.executable, "-m", "pendulum3d.cosim", "sweep", str(path), "--out", str(out)]
+        + ["--scheduler", address, "--no-plot"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 300.0
+    while time.monotonic() < deadline and sweep.poll() is None:  # kill one in the middle
+        if (out / CSV).is_file() and len(read_table(out / CSV)) >= 2:
+            break
+        time.sleep(0.05)
+    assert sweep.poll() is None, sweep.communicate()
+    _kill(workers[0])  # its scheduler, worker and runner processes
+    output, error = sweep.communicate(timeout=600)
+    assert sweep.returncode == 0, error
+    assert "8 cases run, 8 in the table" in output
+    rows = read_table(out / CSV)
+    assert [(r["camera.delay"], r["controller"]) for r in rows] == [
+        (delay, controller)
+        for delay in ("0.008", "0.016", "0.024", "0.032")
+        for controller in ("pid", "state_feedback")
+    ]
+    assert all(r["status"] in ("ok", "fell") for r in rows)
+    assert_rows_equal_cosim_run(out, tmp_path, METRICS)
