@@ -1,12 +1,13 @@
-"""Run several controllers on one scenario, in parallel processes, and compare them."""
+"""Run several controllers on one scenario, on the study engine (Dask), and compare them."""
 
 from __future__ import annotations
 
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from pendulum3d.controllers.registry import CONTROLLERS
 from pendulum3d.cosim.metrics import comparison_metrics, default_window_start
@@ -44,19 +45,17 @@ def default_controllers(scenario: Scenario) -> list[str]:
     return [cid for cid, info in CONTROLLERS.items() if info.problem == scenario.problem]
 
 
-def _run_one(arguments) -> ControllerRun:
-    from pendulum3d.cosim.run import run_scenario
-
-    source, controller, fmu_dir = arguments
-    result = run_scenario(source, controller=controller, write=False, fmu_dir=fmu_dir)
-    scenario = result.scenario
+def _comparison_table(scenario: Scenario, columns: dict, metrics: dict) -> dict:
     window = scenario.window_start
     if window is None:
         window = default_window_start(scenario.stop_time, scenario.problem)
     plant = scenario.components["plant"].start_values
     angles = plant.get("theta", 0.0), plant.get("gamma", 0.0)
-    table = {"fell": result.metrics["fell"], **comparison_metrics(result.columns, window, *angles)}
-    return ControllerRun(controller, result.columns, result.metrics, table)
+    return {"fell": metrics["fell"], **comparison_metrics(columns, window, *angles)}
+
+
+class CompareError(RuntimeError):
+    """A controller's run ended without results (it hung past its timeout or crashed)."""
 
 
 def compare(
@@ -67,30 +66,52 @@ def compare(
 ) -> tuple[Scenario, list[ControllerRun]]:
     """Run each controller on the scenario, ``workers`` processes at a time (default: cores).
 
+    A comparison is a study over controllers: the runs go through the study engine
+    (:func:`pendulum3d.cosim.sweep.execute`) on a local Dask cluster.
+
     Raises
     ------
     ScenarioError
         For a bad scenario or an unknown controller id.
+    CompareError
+        A controller's run hung past its timeout or its process died.
     """
     from pendulum3d.cosim.build import default_fmu_dir
+    from pendulum3d.cosim.study.spec import load_study
+    from pendulum3d.cosim.sweep import execute
 
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
     scenario = load_scenario(scenario_path, fmu_dir=fmu_dir)
     ids = controllers or default_controllers(scenario)
     for cid in ids:  # validates each id with the scenario's messages, builds its FMU
         load_scenario(scenario_path, controller=cid, fmu_dir=fmu_dir)
-    workers = min(len(ids), workers or os.cpu_count() or 1)
-    jobs = [(str(scenario_path), cid, fmu_dir) for cid in ids]
-    if workers <= 1:
-        runs = [_run_one(job) for job in jobs]
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            runs = list(pool.map(_run_one, jobs))
+    study = load_study({"scenario": str(scenario_path), "controllers": ids}, fmu_dir=fmu_dir)
+    replies = {}
+    execute(
+        study.cases,
+        lambda case, reply: replies.__setitem__(case.controller, (case, reply)),
+        timeout_s=study.timeout_s,
+        workers=min(len(ids), workers or os.cpu_count() or 1),
+        columns=True,
+    )
+    runs = []
+    for cid in ids:
+        case, reply = replies[cid]
+        if reply["metrics"] is None:
+            raise CompareError(f"{scenario.source}: controller {cid}: {reply['message']}")
+        columns = {
+            name: np.frombuffer(data, dtype=np.dtype(dtype))
+            for name, (dtype, data) in reply["columns"].items()
+        }
+        table = _comparison_table(case.scenario, columns, reply["metrics"])
+        runs.append(ControllerRun(cid, columns, reply["metrics"], table))
     return scenario, runs
 
 
 def format_table(runs: list[ControllerRun]) -> str:
     """The comparison as an aligned text table, one row per controller."""
+    from pendulum3d.cosim.study.report import aligned_table
+
     headers = ["controller"] + [header for _, header, _ in TABLE]
     rows = []
     for run in runs:
@@ -99,21 +120,7 @@ def format_table(runs: list[ControllerRun]) -> str:
             value = run.table.get(key)
             row.append("-" if value is None else fmt.format(value))
         rows.append(row)
-    widths = [max(len(r[i]) for r in [headers, *rows]) for i in range(len(headers))]
-    lines = [
-        "  ".join(
-            h.rjust(w) if i else h.ljust(w)
-            for i, (h, w) in enumerate(zip(headers, widths, strict=True))
-        )
-    ]
-    for row in rows:
-        lines.append(
-            "  ".join(
-                c.rjust(w) if i else c.ljust(w)
-                for i, (c, w) in enumerate(zip(row, widths, strict=True))
-            )
-        )
-    return "\n".join(lines)
+    return aligned_table(headers, rows)
 
 
 def write_comparison(out_dir: Path, scenario: Scenario, runs: list[ControllerRun]) -> Path:

@@ -302,3 +302,26 @@ def test_interrupted_and_resumed_equals_straight_through(tmp_path):
     assert process.communicate(timeout=300) and process.returncode == 0
     assert _without_timings(interrupted / CSV) == _without_timings(straight / CSV)
     assert len(read_table(straight / CSV)) == 12
+
+
+# -- cosim compare on the same engine ------------------------------------------------------------
+def test_compare_on_the_engine_gives_what_run_scenario_gives(tmp_path):
+    from pendulum3d.cosim.compare import compare
+    from pendulum3d.cosim.metrics import comparison_metrics
+    from pendulum3d.cosim.run import run_scenario
+
+    path = base_scenario(tmp_path, stop_time=1.0)
+    scenario, runs = compare(path, ["pid", "mrac"], workers=2)
+    assert [run.controller for run in runs] == ["pid", "mrac"]
+    for run in runs:
+        alone = run_scenario(path, controller=run.controller, write=False)
+        assert list(run.columns) == list(alone.columns)
+        for name, values in alone.columns.items():
+            np.testing.assert_array_equal(run.columns[name], values)  # bit for bit
+        timings = {"wall_time_s": 0, "realtime_factor": 0}
+        assert run.metrics | timings == alone.metrics | timings
+        window = scenario.stop_time - 5.0 if scenario.stop_time > 5.0 else 0.0
+        assert run.table == {
+            "fell": alone.metrics["fell"],
+            **comparison_metrics(alone.columns, window),
+        }

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from pendulum3d.cosim.commands import EXIT_BAD_INPUT
+from pendulum3d.cosim.commands import EXIT_BAD_INPUT, EXIT_FAILED
 
 
 def add_parser(subparsers) -> None:
@@ -15,7 +15,8 @@ def add_parser(subparsers) -> None:
         help="run several controllers on a scenario and compare them (table + plots)",
         description=(
             "Run the controllers (default: all designed for the scenario's problem) on the "
-            "scenario, in parallel processes, overlay them in the thesis's figure layout "
+            "scenario, in parallel worker processes (the study engine of `cosim sweep` on a "
+            "local Dask cluster), overlay them in the thesis's figure layout "
             "(angles, x, y, control signals, xy path against the reference) and print and "
             "write a table of metrics per controller: max angles, overshoot, settling time, "
             "peak voltages, RMS tracking error."
@@ -40,7 +41,7 @@ def add_parser(subparsers) -> None:
 
 
 def main(args) -> int:
-    from pendulum3d.cosim.compare import compare, format_table, write_comparison
+    from pendulum3d.cosim.compare import CompareError, compare, format_table, write_comparison
     from pendulum3d.cosim.results import OutputError, check_destination
     from pendulum3d.cosim.scenario import ScenarioError
 
@@ -59,6 +60,9 @@ def main(args) -> int:
     except (ScenarioError, OutputError) as error:
         print(f"cosim compare: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except CompareError as error:
+        print(f"cosim compare: error: {error}", file=sys.stderr)
+        return EXIT_FAILED
     print(f"{scenario.name}: {len(runs)} controllers in {time.perf_counter() - started:.1f} s")
     print(format_table(runs))
     for run in runs:
