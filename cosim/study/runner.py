@@ -1,7 +1,8 @@
 """The process that runs a study's cases on a worker, one after the other.
 
-A Dask worker starts one runner (:class:`pendulum3d.cosim.study.worker.Runner`) and hands
-it one case at a time over a pipe.  The runner is a separate process so that a case whose
+Each thread of a Dask worker starts one runner
+(:class:`pendulum3d.cosim.study.worker.Runner`) and hands it one case at a time over a
+pipe.  The runner is a separate process so that a case whose
 FMU never returns from doStep (the worker kills the runner after the case's timeout) or
 crashes (a segfault, the OOM killer) ends that case only, not the worker; it is reused
 across cases so that a case costs no interpreter start or imports.

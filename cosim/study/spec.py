@@ -261,10 +261,10 @@ def _base_scenario(source: str, document: dict, folder: Path) -> Path:
     value = document.get("scenario")
     if not isinstance(value, str) or not value:
         raise ScenarioError(source, "scenario", value, "required: the path of the base scenario")
-    candidate = folder / value
-    if Path(value).is_absolute() or candidate.is_file():
-        return candidate if not Path(value).is_absolute() else Path(value)
-    return scenario_file(value)
+    for candidate in (folder / value, Path(value)):  # an absolute value is both
+        if candidate.is_file():
+            return candidate
+    return scenario_file(value)  # a shipped scenario's name, or "no such file" when read
 
 
 def _absolute_fmu_paths(document: dict, folder: Path) -> dict:

@@ -168,8 +168,9 @@ class Runner:
         self.replies.close()
 
 
-_RUNNER: list[Runner] = []  # this worker process's runner, started by its first case
-_LOCK = threading.Lock()
+#: Each worker thread's runner, started by its first case (one thread per worker process
+#: on our local cluster; a worker with more threads runs one case per thread and runner).
+_RUNNERS = threading.local()
 
 
 def run_case(payload: dict) -> dict:
@@ -198,17 +199,16 @@ def run_case(payload: dict) -> dict:
         "fmu_dir": str(fmu_folder(payload["ours"])),
         "columns": payload["columns"],
     }
-    with _LOCK:  # one case per worker process at a time: pythonfmu shares the interpreter
-        try:
-            if not _RUNNER:
-                _RUNNER.append(Runner())
-            reply = _RUNNER[0].run(request, payload["timeout_s"])
-        except CaseTimeoutError as error:
-            _RUNNER.clear()
-            reply = _failure("timeout", f"timeout: {error}; its process was killed")
-        except RunnerDiedError as error:
-            _RUNNER.clear()
-            reply = _failure("error", str(error))
+    try:
+        if getattr(_RUNNERS, "runner", None) is None:
+            _RUNNERS.runner = Runner()
+        reply = _RUNNERS.runner.run(request, payload["timeout_s"])
+    except CaseTimeoutError as error:
+        _RUNNERS.runner = None
+        reply = _failure("timeout", f"timeout: {error}; its process was killed")
+    except RunnerDiedError as error:
+        _RUNNERS.runner = None
+        reply = _failure("error", str(error))
     reply["wall_time_s"] = time.perf_counter() - started
     return reply
 
