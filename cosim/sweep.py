@@ -27,8 +27,12 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from pendulum3d.cosim.scenario import ScenarioError
 from pendulum3d.cosim.study.spec import Case, Study
 from pendulum3d.cosim.study.worker import FmuCache, digest_of, run_case
+
+#: How long to try to reach a scheduler given by address [s].
+SCHEDULER_TIMEOUT_S = 30.0
 
 
 def case_fmus(cases: list[Case]) -> tuple[dict[str, str], dict[str, bytes], dict[str, dict]]:
@@ -78,11 +82,21 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         Worker processes of the local cluster (default: one per core).
     scheduler : str, optional
         Address of a running scheduler (``tcp://host:8786``); ``workers`` is then ignored.
+
+    Raises
+    ------
+    ScenarioError
+        The scheduler cannot be reached (a bad ``--scheduler``).
     """
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
-        client = Client(scheduler, timeout=30)
+        try:
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
+        except (OSError, ValueError, TypeError) as error:
+            raise ScenarioError(
+                "command line", "--scheduler", scheduler, f"a running Dask scheduler ({error})"
+            ) from None
         try:
             yield client
         finally:

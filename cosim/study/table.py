@@ -66,7 +66,7 @@ class CaseTable:
         The columns (:func:`columns`).
     resume : bool
         Keep the cases already in the folder's tables (their ids are in :attr:`records`);
-        otherwise the folder must hold no study.
+        otherwise the folder must hold no finished case.
 
     Raises
     ------
@@ -88,7 +88,8 @@ class CaseTable:
                 raise OutputError(
                     f"{self.folder}: holds files that no study wrote; choose an empty or new --out"
                 )
-            if (self.folder / CSV).is_file():
+            table = self.folder / CSV
+            if table.is_file() and len(table.read_text().splitlines()) > 1:  # has cases
                 if not resume:
                     raise OutputError(
                         f"{self.folder}: holds a study's cases; pass --resume to run the rest "
