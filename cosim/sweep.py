@@ -188,11 +188,12 @@ class StudyProgress:
     each tenth of the cases.
     """
 
-    def __init__(self, total: int, label: str, stream=sys.stderr):
-        self.total, self.label, self.stream = total, label, stream
+    def __init__(self, total: int, label: str, stream=None):
+        self.total, self.label = total, label
+        self.stream = stream if stream is not None else sys.stderr  # the current one
         self.done = self.failed = self.fell = 0
         self.started = time.perf_counter()
-        self.tty = stream.isatty()
+        self.tty = self.stream.isatty()
         self._next_line = 0.1
 
     def __call__(self, status: str) -> None:

@@ -256,6 +256,20 @@ def test_rows_equal_cosim_run_and_a_hanging_fmu_times_out(tmp_path, hang_fmu, ca
     assert_rows_equal_cosim_run(out, tmp_path, METRICS)
 
 
+def test_a_case_whose_process_dies_is_an_error_and_the_next_runs(tmp_path, hang_fmu):
+    (tmp_path / "Hang.fmu").write_bytes(hang_fmu.read_bytes())
+    base_scenario(tmp_path, stop_time=1.0, controller={"fmu": "Hang.fmu"})
+    path = write_study(
+        tmp_path,
+        {"scenario": "base.yaml", "vary": {"controller.crash_at": [0.25, -1.0]}},
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--no-plot"]) == 0
+    rows = read_table(out / CSV)
+    assert [r["status"] for r in rows] == ["error", "fell"]  # one worker: one after the other
+    assert rows[0]["message"] == "the case's process died of signal SIGKILL"
+
+
 def _sweep_process(study, out, *extra):
     return subprocess.Popen(
         [sys.executable, "-m", "pendulum3d.cosim", "sweep", str(study), "--out", str(out)]
