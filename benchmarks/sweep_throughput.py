@@ -66,11 +66,14 @@ def overhead(cases: int) -> None:
     setup = statistics.median(r["run_time_s"] - r["metrics"]["wall_time_s"] for r in replies)
     engine = statistics.median(r["wall_time_s"] - r["run_time_s"] for r in replies)
     client = run["steady_s_per_case"] - loop
+    # the gap at the client beyond the worker's own time (scheduling, table), as means
+    gap = run["steady_s_per_case"] - statistics.mean(r["wall_time_s"] for r in replies)
     print(f"20 s regulation, {cases} cases on 1 worker (medians, from the second case):")
     print(f"  simulation loop                      {loop:7.3f} s")
     print(f"  run_scenario outside the loop        {setup:7.3f} s  ({100 * setup / loop:5.1f} %)")
     print(f"  engine (pipe, pickles, worker)       {engine:7.3f} s  ({100 * engine / loop:5.1f} %)")
     print(f"  client's time per case - loop        {client:7.3f} s  ({100 * client / loop:5.1f} %)")
+    print(f"  of which Dask and the client (means) {gap:7.3f} s  ({100 * gap / loop:5.1f} %)")
     print(f"  first reply after {run['first_s']:.1f} s (cluster, FMU cache, runner start, 1 case)")
 
 
