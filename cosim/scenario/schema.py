@@ -198,13 +198,18 @@ def section_values(source: str, section: str, entries: dict, table: dict[str, Pa
 
 
 # -- loading ------------------------------------------------------------------------------------
-def scenario_file(path: Path | str) -> Path:
-    """``path``, or the shipped scenario of that name if there is no such file."""
+def shipped_or_given(path: Path | str, shipped_folder: Path) -> Path:
+    """``path``, or ``<shipped_folder>/<path>.yaml`` if ``path`` is a bare name of no file."""
     path = Path(path)
-    shipped = SHIPPED_SCENARIOS / f"{path.name}.yaml"
+    shipped = shipped_folder / f"{path.name}.yaml"
     if not path.exists() and path.suffix == "" and path.name == str(path) and shipped.is_file():
         return shipped
     return path
+
+
+def scenario_file(path: Path | str) -> Path:
+    """``path``, or the shipped scenario of that name if there is no such file."""
+    return shipped_or_given(path, SHIPPED_SCENARIOS)
 
 
 def read_document(path: Path | str) -> dict:

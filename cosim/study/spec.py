@@ -42,6 +42,7 @@ from pendulum3d.cosim.scenario.schema import (
     mapping,
     number,
     scenario_file,
+    shipped_or_given,
     unknown_key,
 )
 
@@ -243,11 +244,7 @@ SHIPPED_STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 def study_file(path: Path | str) -> Path:
     """``path``, or the shipped study of that name if there is no such file."""
-    path = Path(path)
-    shipped = SHIPPED_STUDIES / f"{path.name}.yaml"
-    if not path.exists() and path.suffix == "" and path.name == str(path) and shipped.is_file():
-        return shipped
-    return path
+    return shipped_or_given(path, SHIPPED_STUDIES)
 
 
 def case_hash(document: dict) -> str:
