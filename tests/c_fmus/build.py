@@ -1,0 +1,241 @@
+"""Build the C test FMUs of this folder (FMI 2.0 and 3.0) with the system C compiler.
+
+Each model is one C file (``gain.c``, ...) on the contract of ``model.h``, compiled with
+``fmi2_glue.c`` or ``fmi3_glue.c`` against the FMI headers FMPy ships (``fmpy/c-code``).
+The model descriptions are written from :data:`MODELS`, so that the FMI 2.0 and 3.0
+variants of a model declare the same variables.  These FMUs are not made by this package:
+other model identifiers and variable names, Integer and Boolean variables, declared
+output dependencies.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree.ElementTree import Element, SubElement, tostring
+
+import fmpy
+
+HERE = Path(__file__).resolve().parent
+HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
+#: FMI 2.0 type -> FMI 3.0 type of the same variable.
+FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+#: Units the models declare, with their SI base-unit exponents.
+UNITS = {"rad": {"rad": "1"}, "m": {"m": "1"}, "V": {"kg": "1", "m": "2", "s": "-3", "A": "-1"}}
+
+
+@dataclass(frozen=True)
+class Var:
+    """One variable: ``depends`` names the inputs an output feeds through from."""
+
+    name: str
+    reference: int
+    type: str  # FMI 2.0 name: Real, Integer, Boolean
+    causality: str  # input, output, parameter
+    start: float | int | bool | None = None
+    unit: str = ""
+    depends: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class CModel:
+    source: str
+    variables: tuple[Var, ...]
+    versions: tuple[str, ...] = ("2.0", "3.0")
+
+
+def _matrix(name: str, first: int, rows: int, columns: int) -> tuple[Var, ...]:
+    return tuple(
+        Var(f"{name}[{i + 1},{j + 1}]", first + columns * i + j, "Real", "parameter", 0.0)
+        for i in range(rows)
+        for j in range(columns)
+    )
+
+
+_CONTROLLER_IO = tuple(
+    Var(name, reference, "Real", "input", 0.0, unit)
+    for reference, (name, unit) in enumerate(
+        (("psi", "rad"), ("vartheta", "rad"), ("x", "m"), ("y", "m"), ("r_x", "m"), ("r_y", "m"))
+    )
+) + (Var("V_x", 6, "Real", "output", unit="V"), Var("V_y", 7, "Real", "output", unit="V"))
+
+#: Model name (FMI 2.0 model identifier; FMI 3.0 adds ``3``) -> its C source and variables.
+MODELS = {
+    "CGain": CModel(
+        "gain.c",
+        (
+            Var("u", 0, "Real", "input", 0.0),
+            Var("y", 1, "Real", "output", depends=("u",)),
+            Var("k", 2, "Real", "parameter", 1.0),
+            Var("n_in", 3, "Integer", "input", 0),
+            Var("n_out", 4, "Integer", "output", depends=("n_in",)),
+            Var("n_gain", 5, "Integer", "parameter", 1),
+            Var("b_in", 6, "Boolean", "input", False),
+            Var("b_out", 7, "Boolean", "output", depends=("b_in",)),
+        ),
+    ),
+    "CIntegrator": CModel(
+        "integrator.c",
+        (
+            Var("u", 0, "Real", "input", 0.0),
+            Var("y", 1, "Real", "output"),
+            Var("y0", 2, "Real", "parameter", 0.0),
+        ),
+    ),
+    "CLag": CModel(
+        "lag.c",
+        (
+            Var("u", 0, "Real", "input", 0.0),
+            Var("y", 1, "Real", "output"),
+            Var("T", 2, "Real", "parameter", 1.0, "s"),
+            Var("y0", 3, "Real", "parameter", 0.0),
+        ),
+    ),
+    "CSine": CModel(
+        "sine.c",
+        (
+            Var("y", 0, "Real", "output"),
+            Var("amplitude", 1, "Real", "parameter", 1.0),
+            Var("omega", 2, "Real", "parameter", 1.0, "rad/s"),
+            Var("phase", 3, "Real", "parameter", 0.0, "rad"),
+            Var("offset", 4, "Real", "parameter", 0.0),
+            Var("count", 5, "Integer", "output"),
+            Var("odd", 6, "Boolean", "output"),
+        ),
+    ),
+    "CStateFeedback": CModel(
+        "state_feedback.c",
+        _CONTROLLER_IO + _matrix("K", 8, 2, 8) + _matrix("L", 24, 8, 4),
+        versions=("2.0",),
+    ),
+}
+UNITS.update({"s": {"s": "1"}, "rad/s": {"rad": "1", "s": "-1"}})
+
+
+def model_identifier(name: str, version: str) -> str:
+    return name if version == "2.0" else f"{name}3"
+
+
+def _units(root: Element, model: CModel) -> None:
+    used = sorted({v.unit for v in model.variables if v.unit})
+    if used:
+        definitions = SubElement(root, "UnitDefinitions")
+        for unit in used:
+            SubElement(SubElement(definitions, "Unit", name=unit), "BaseUnit", UNITS[unit])
+
+
+def _start(variable: Var) -> str:
+    if variable.type == "Boolean":
+        return "true" if variable.start else "false"
+    return repr(variable.start)
+
+
+def model_description(name: str, model: CModel, version: str) -> bytes:
+    """modelDescription.xml of ``name`` for FMI ``version`` ("2.0" or "3.0")."""
+    identifier = model_identifier(name, version)
+    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"pendulum3d-tests/{identifier}")) + "}"
+    variables = model.variables
+    root = Element("fmiModelDescription", fmiVersion=version, modelName=identifier)
+    root.set("guid" if version == "2.0" else "instantiationToken", token)
+    root.set("generationTool", "tests/c_fmus/build.py")
+    SubElement(
+        root, "CoSimulation", modelIdentifier=identifier,
+        canHandleVariableCommunicationStepSize="true",
+    )  # fmt: skip
+    _units(root, model)
+    listing = SubElement(root, "ModelVariables")
+    index = {v.name: i + 1 for i, v in enumerate(variables)}
+    reference = {v.name: v.reference for v in variables}
+    for variable in variables:
+        variability = "fixed" if variable.causality == "parameter" else None
+        if variable.causality != "parameter" and variable.type != "Real":
+            variability = "discrete"
+        attributes = {
+            "name": variable.name,
+            "valueReference": str(variable.reference),
+            "causality": variable.causality,
+        }
+        if variability:
+            attributes["variability"] = variability
+        typed = {}
+        if variable.start is not None:
+            typed["start"] = _start(variable)
+        if variable.unit:
+            typed["unit"] = variable.unit
+        if variable.causality == "parameter":
+            attributes["initial"] = "exact"
+        if version == "2.0":
+            scalar = SubElement(listing, "ScalarVariable", attributes)
+            SubElement(scalar, variable.type, typed)
+        else:
+            SubElement(listing, FMI3_TYPES[variable.type], {**attributes, **typed})
+    if version == "3.0":
+        SubElement(
+            listing, "Float64", name="time", valueReference=str(N_TIME), causality="independent"
+        )
+    structure = SubElement(root, "ModelStructure")
+    outputs = [v for v in variables if v.causality == "output"]
+    if version == "2.0":
+        for group in ("Outputs", "InitialUnknowns"):
+            section = SubElement(structure, group)
+            for variable in outputs:
+                dependencies = " ".join(str(index[d]) for d in variable.depends)
+                SubElement(section, "Unknown", index=str(index[variable.name]),
+                           dependencies=dependencies)  # fmt: skip
+    else:
+        for group in ("Output", "InitialUnknown"):
+            for variable in outputs:
+                dependencies = " ".join(str(reference[d]) for d in variable.depends)
+                SubElement(structure, group, valueReference=str(variable.reference),
+                           dependencies=dependencies)  # fmt: skip
+    return tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+#: Value reference of FMI 3.0's independent variable ``time`` (never read or written).
+N_TIME = 63
+#: Binary folder and glue per FMI version.
+PLATFORMS = {"2.0": ("linux64", "fmi2"), "3.0": ("x86_64-linux", "fmi3")}
+
+
+def build_fmu(name: str, version: str, out_dir: Path, compiler: str = "cc") -> Path:
+    """Compile model ``name`` for FMI ``version`` into ``out_dir/<identifier>.fmu``."""
+    model = MODELS[name]
+    identifier = model_identifier(name, version)
+    platform, glue = PLATFORMS[version]
+    staging = out_dir / f"{identifier}.staging"
+    shutil.rmtree(staging, ignore_errors=True)
+    binary = staging / "binaries" / platform / f"{identifier}.so"
+    binary.parent.mkdir(parents=True)
+    subprocess.run(
+        [
+            compiler, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
+            "-ffp-contract=off",  # the controller's sums in Python's order, no fused multiply-add
+            "-shared", "-fPIC", "-I", str(HEADERS), "-I", str(HERE),
+            "-o", str(binary),
+            str(HERE / f"{glue}_glue.c"), str(HERE / f"{glue}_unsupported.c"),
+            str(HERE / model.source), "-lm",
+        ],
+        check=True, capture_output=True, text=True,
+    )  # fmt: skip
+    (staging / "modelDescription.xml").write_bytes(model_description(name, model, version))
+    fmu = out_dir / f"{identifier}.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(staging.rglob("*")):
+            if path.is_file():
+                archive.write(path, path.relative_to(staging).as_posix())
+    shutil.rmtree(staging)
+    return fmu
+
+
+def build_all(out_dir: Path, compiler: str = "cc") -> dict[str, Path]:
+    """Every model for every FMI version it declares: model identifier -> FMU."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return {
+        model_identifier(name, version): build_fmu(name, version, out_dir, compiler)
+        for name, model in MODELS.items()
+        for version in model.versions
+    }
