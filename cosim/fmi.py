@@ -1,14 +1,18 @@
-"""Low-level access to one FMI 2.0 co-simulation FMU, on top of fmpy.
+"""Low-level access to one FMI 2.0 or 3.0 co-simulation FMU, on top of fmpy.
 
 fmpy loads the binary, reads the model description and instantiates; the hot path then
 calls the raw ctypes functions of the binary (``fmi2DoStep``, ``fmi2GetReal``,
-``fmi2SetReal``) with value-reference and value arrays prepared once, and checks the
-returned status itself.  fmpy's convenience wrappers build new ctypes arrays on every call.
+``fmi2SetReal``; ``fmi3GetFloat64``, ...) with value-reference and value arrays prepared
+once, and checks the returned status itself.  fmpy's convenience wrappers build new ctypes
+arrays on every call.  :func:`open_fmu` opens either version: :class:`FmuInstance` (FMI 2.0)
+and :class:`Fmu3Instance` (FMI 3.0) offer the master the same calls (:meth:`reader`,
+:meth:`stepper`) over typed variables (:data:`KINDS`).
 """
 
 from __future__ import annotations
 
 import ctypes
+import itertools
 import os
 import shutil
 import sys
@@ -20,6 +24,7 @@ from typing import NoReturn
 
 import fmpy
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi3 import FMU3Slave
 from fmpy.model_description import ModelDescription
 
 # Our FMUs put their resources/ at the front of sys.path, with the model packages under the
@@ -45,15 +50,43 @@ _DO_STEP = ctypes.PYFUNCTYPE(
 RealArray = ctypes.c_double
 ReferenceArray = ctypes.c_uint
 
+#: What a connection may join: the FMI type of a variable -> its kind.  Variables of one
+#: kind carry the same values across FMI versions (an FMI 2.0 Real and an FMI 3.0 Float64).
+KINDS = {
+    "Real": "Float64", "Float64": "Float64", "Float32": "Float32",
+    "Integer": "Int32", "Int32": "Int32", "Int8": "Int8", "UInt8": "UInt8", "Int16": "Int16",
+    "UInt16": "UInt16", "UInt32": "UInt32", "Int64": "Int64", "UInt64": "UInt64",
+    "Boolean": "Boolean", "Enumeration": "Enumeration",
+}  # fmt: skip
+#: FMI 2.0 type -> (get, set function name, ctypes element type).
+_FMI2_ACCESS = {
+    "Real": ("fmi2GetReal", "fmi2SetReal", ctypes.c_double),
+    "Integer": ("fmi2GetInteger", "fmi2SetInteger", ctypes.c_int),
+    "Enumeration": ("fmi2GetInteger", "fmi2SetInteger", ctypes.c_int),
+    "Boolean": ("fmi2GetBoolean", "fmi2SetBoolean", ctypes.c_int),
+}
+#: FMI 3.0 type -> ctypes element type (functions ``fmi3Get<Type>``, ``fmi3Set<Type>``).
+_FMI3_CTYPES = {
+    "Float64": ctypes.c_double, "Float32": ctypes.c_float, "Int8": ctypes.c_int8,
+    "UInt8": ctypes.c_uint8, "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16,
+    "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64,
+    "UInt64": ctypes.c_uint64, "Boolean": ctypes.c_bool, "Enumeration": ctypes.c_int64,
+}  # fmt: skip
+
 
 class FmuError(RuntimeError):
-    """An FMU call returned fmi2Discard, fmi2Error or fmi2Fatal, or the FMU raised."""
+    """An FMU call returned Discard, Error or Fatal, or the FMU raised."""
 
     def __init__(self, instance: str, call: str, status: int, time: float | None = None):
         self.instance, self.call, self.status, self.time = instance, call, status, time
         name = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
         at = "" if time is None else f" at t = {time:.6g} s"
-        super().__init__(f"{instance}: {call} returned fmi2{name}{at}")
+        version = "fmi3" if call.startswith("fmi3") else "fmi2"
+        super().__init__(f"{instance}: {call} returned {version}{name}{at}")
+
+
+class UnsupportedFmuError(ValueError):
+    """An FMU this master cannot run (FMI version, arrays, clocks); names what and where."""
 
 
 @dataclass(frozen=True)
@@ -66,8 +99,33 @@ class LogMessage:
     text: str
 
 
+#: componentEnvironment -> the FmuInstance that passed it to fmi2Instantiate.
+_LOG_SINKS: dict[int, FmuInstance] = {}
+_ENVIRONMENTS = itertools.count(1)
+
+
+def _dispatch_log(environment, instance_name, status, category, message) -> None:
+    """The one fmi2CallbackLogger of the process, crediting each message to its instance.
+
+    fmpy's logger proxy (``fmpy.logging.addLoggerProxy``, which formats the variadic
+    arguments) keeps one global target: a callback per instance would receive every
+    FMU's messages in the last instance created.  Every instance registers this same
+    function and its own ``componentEnvironment``, which the FMU passes back; an FMU that
+    passes none is found by the instance name it passes.
+    """
+    sink = _LOG_SINKS.get(environment or 0)
+    if sink is None:
+        name = (instance_name or b"").decode(errors="replace")
+        sink = next((i for i in _LOG_SINKS.values() if i.name == name), None)
+    if sink is not None:
+        sink.on_log(int(status), category, message)
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
+
+
 class FmuInstance:
-    """One instantiated co-simulation FMU.
+    """One instantiated FMI 2.0 co-simulation FMU.
 
     Parameters
     ----------
@@ -95,10 +153,13 @@ class FmuInstance:
         self._unzip_dir = tempfile.mkdtemp(prefix=f"cosim-{instance_name}-")
         fmpy.extract(self.path, unzipdir=self._unzip_dir)
         self._log = log
+        self._environment = next(_ENVIRONMENTS)
+        _LOG_SINKS[self._environment] = self
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.logger = _LOGGER
         self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
+        self._callbacks.componentEnvironment = self._environment
         try:
             from fmpy.logging import addLoggerProxy
 
@@ -118,24 +179,84 @@ class FmuInstance:
         # the GIL over and back (2.4 us less per macro step, docs/performance.md).  The
         # caller passes ready ctypes arguments (component_pointer, a c_size_t count, the
         # arrays) to get/set, which therefore need no argtypes; doStep converts its doubles.
-        library = ctypes.PyDLL(self.fmu.dll._name)
+        library = self._library = ctypes.PyDLL(self.fmu.dll._name)
         self.component_pointer = ctypes.c_void_p(self.component)
-        self.get_real_function = library.fmi2GetReal
-        self.set_real_function = library.fmi2SetReal
-        for function in (self.get_real_function, self.set_real_function):
-            function.argtypes, function.restype = None, ctypes.c_int
+        self.get_real_function = self._function("fmi2GetReal")
+        self.set_real_function = self._function("fmi2SetReal")
         self.do_step_function = _DO_STEP(("fmi2DoStep", library))
 
-    def _on_log(self, environment, instance_name, status, category, message):
+    def on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        """Hand one message of this instance to ``log``."""
         if self._log is not None:
             self._log(
                 LogMessage(
                     self.name,
-                    int(status),
+                    status,
                     (category or b"").decode(errors="replace"),
                     (message or b"").decode(errors="replace"),
                 )
             )
+
+    # -- typed access for the master's loop: closures over ready ctypes arguments ---------
+    @staticmethod
+    def element_type(variable) -> type:
+        """The ctypes element type of ``variable``'s values."""
+        return _FMI2_ACCESS[variable.type][2]
+
+    def reader(self, fmi_type: str, references: ctypes.Array, values: ctypes.Array):
+        """``read(t)``: the variables ``references`` of ``fmi_type`` into ``values``."""
+        get_name = _FMI2_ACCESS[fmi_type][0]
+        get, component, name = self._function(get_name), self.component_pointer, self.name
+        size = ctypes.c_size_t(len(references))
+
+        def read(t):
+            status = get(component, references, size, values)
+            if status > FMI2_WARNING:
+                raise FmuError(name, get_name, status, t)
+
+        return read
+
+    def stepper(self, inputs: list[tuple[str, ctypes.Array, ctypes.Array]], period: float):
+        """``set_and_step(t)``: set ``inputs`` (type, references, values) and
+        ``fmi2DoStep(t, period)``."""
+        component, name, do_step = self.component_pointer, self.name, self.do_step_function
+        if len(inputs) <= 1 and all(fmi_type == "Real" for fmi_type, _, _ in inputs):
+            # the loop of our FMUs: one fmi2SetReal and the step in one call
+            set_real, n_inputs = self.set_real_function, len(inputs[0][1]) if inputs else 0
+            in_references, in_values = inputs[0][1:] if inputs else (None, None)
+            size = ctypes.c_size_t(n_inputs)
+
+            def set_and_step(t):
+                if n_inputs:
+                    status = set_real(component, in_references, size, in_values)
+                    if status > FMI2_WARNING:
+                        raise FmuError(name, "fmi2SetReal", status, t)
+                status = do_step(component, t, period, 1)
+                if status > FMI2_WARNING:
+                    raise FmuError(name, "fmi2DoStep", status, t)
+
+            return set_and_step
+        setters = tuple(
+            (self._function(_FMI2_ACCESS[fmi_type][1]), _FMI2_ACCESS[fmi_type][1], references,
+             ctypes.c_size_t(len(references)), values)
+            for fmi_type, references, values in inputs
+        )  # fmt: skip
+
+        def set_all_and_step(t):
+            for setter, call, references, size, values in setters:
+                status = setter(component, references, size, values)
+                if status > FMI2_WARNING:
+                    raise FmuError(name, call, status, t)
+            status = do_step(component, t, period, 1)
+            if status > FMI2_WARNING:
+                raise FmuError(name, "fmi2DoStep", status, t)
+
+        return set_all_and_step
+
+    def _function(self, function_name: str):
+        function = getattr(self._library, function_name)
+        function.argtypes, function.restype = None, ctypes.c_int
+        return function
 
     def value_reference(self, name: str) -> int:
         """Value reference of variable ``name`` (KeyError if the FMU has none)."""
@@ -197,7 +318,207 @@ class FmuInstance:
             self.fmu.fmi2FreeInstance(self.component)
         except Exception:  # noqa: BLE001
             pass
+        _LOG_SINKS.pop(self._environment, None)
         shutil.rmtree(self._unzip_dir, ignore_errors=True)
+
+
+#: fmi3DoStep(instance, communication point, step size, noSetFMUStatePriorToCurrentPoint,
+#: *eventHandlingNeeded, *terminateSimulation, *earlyReturn, *lastSuccessfulTime)
+_DO_STEP3 = ctypes.PYFUNCTYPE(
+    ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
+    ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+)  # fmt: skip
+
+
+class Fmu3Instance:
+    """One instantiated FMI 3.0 co-simulation FMU, with the calls of :class:`FmuInstance`.
+
+    Fixed communication steps, scalar variables of every numeric type, Boolean and String
+    parameters.  Refused with :class:`UnsupportedFmuError`: FMUs without co-simulation, array
+    or clock inputs and outputs, event mode.  The FMU's ``terminateSimulation`` ends the
+    run as an FMU error of the step that asked for it.
+
+    Parameters are those of :class:`FmuInstance`.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        instance_name: str,
+        log: Callable[[LogMessage], None] | None = None,
+        model_description: ModelDescription | None = None,
+    ):
+        self.path = Path(path)
+        self.name = instance_name
+        self.model_description = model_description or fmpy.read_model_description(self.path)
+        check_supported(self.model_description, self.path)
+        self.variables = {v.name: v for v in self.model_description.modelVariables}
+        self._unzip_dir = tempfile.mkdtemp(prefix=f"cosim-{instance_name}-")
+        fmpy.extract(self.path, unzipdir=self._unzip_dir)
+        self._log = log
+        self.fmu = FMU3Slave(
+            guid=self.model_description.guid,
+            unzipDirectory=self._unzip_dir,
+            modelIdentifier=self.model_description.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        # one callback per instance: FMI 3.0's logMessage has no instance name and fmpy
+        # needs no proxy for it (the message arrives formatted)
+        self.fmu.instantiate(loggingOn=True, logMessage=self._on_log)
+        self.component = self.fmu.component
+        self._library = ctypes.PyDLL(self.fmu.dll._name)
+        self.component_pointer = ctypes.c_void_p(self.component)
+        self.do_step_function = _DO_STEP3(("fmi3DoStep", self._library))
+        self._flags = [ctypes.c_bool() for _ in range(3)]
+        self._last_time = ctypes.c_double()
+
+    def _on_log(self, environment, status, category, message) -> None:
+        if self._log is not None:
+            self._log(
+                LogMessage(
+                    self.name,
+                    int(status),
+                    (category or b"").decode(errors="replace"),
+                    (message or b"").decode(errors="replace"),
+                )
+            )
+
+    @staticmethod
+    def element_type(variable) -> type:
+        """The ctypes element type of ``variable``'s values."""
+        return _FMI3_CTYPES[variable.type]
+
+    def _function(self, function_name: str):
+        function = getattr(self._library, function_name)
+        function.argtypes, function.restype = None, ctypes.c_int
+        return function
+
+    @staticmethod
+    def _call_name(direction: str, fmi_type: str) -> str:
+        return f"fmi3{direction}{'Int64' if fmi_type == 'Enumeration' else fmi_type}"
+
+    def reader(self, fmi_type: str, references: ctypes.Array, values: ctypes.Array):
+        """``read(t)``: the variables ``references`` of ``fmi_type`` into ``values``."""
+        call = self._call_name("Get", fmi_type)
+        get, component, name = self._function(call), self.component_pointer, self.name
+        size = ctypes.c_size_t(len(references))
+
+        def read(t):
+            status = get(component, references, size, values, size)
+            if status > FMI2_WARNING:
+                raise FmuError(name, call, status, t)
+
+        return read
+
+    def stepper(self, inputs: list[tuple[str, ctypes.Array, ctypes.Array]], period: float):
+        """``set_and_step(t)``: set ``inputs`` (type, references, values) and
+        ``fmi3DoStep(t, period)``."""
+        component, name, do_step = self.component_pointer, self.name, self.do_step_function
+        setters = tuple(
+            (self._function(self._call_name("Set", fmi_type)), self._call_name("Set", fmi_type),
+             references, ctypes.c_size_t(len(references)), values)
+            for fmi_type, references, values in inputs
+        )  # fmt: skip
+        event, terminate, early = self._flags
+        flags = (ctypes.byref(event), ctypes.byref(terminate), ctypes.byref(early))
+        last_time = ctypes.byref(self._last_time)
+
+        def set_and_step(t):
+            for setter, call, references, size, values in setters:
+                status = setter(component, references, size, values, size)
+                if status > FMI2_WARNING:
+                    raise FmuError(name, call, status, t)
+            status = do_step(component, t, period, True, *flags, last_time)
+            if status > FMI2_WARNING:
+                raise FmuError(name, "fmi3DoStep", status, t)
+            if terminate.value:
+                raise FmuError(name, "fmi3DoStep (terminateSimulation)", status, t)
+
+        return set_and_step
+
+    def value_reference(self, name: str) -> int:
+        """Value reference of variable ``name`` (KeyError if the FMU has none)."""
+        return self.variables[name].valueReference
+
+    def set_start_values(self, values: dict[str, float | str | bool | int]) -> None:
+        """Set parameters and start values by name (before initialisation)."""
+        for name, value in values.items():
+            variable = self.variables[name]
+            fmi_type = "Int64" if variable.type == "Enumeration" else variable.type
+            setter = getattr(self.fmu, f"set{fmi_type}")
+            self._checked(f"fmi3Set{fmi_type} {name}", setter, [variable.valueReference], [value])
+
+    def initialize(self, start_time: float, stop_time: float) -> None:
+        """enterInitializationMode, exitInitializationMode (then in step mode)."""
+        self._checked(
+            "fmi3EnterInitializationMode",
+            self.fmu.enterInitializationMode,
+            startTime=start_time,
+            stopTime=stop_time,
+        )
+        self._checked("fmi3ExitInitializationMode", self.fmu.exitInitializationMode)
+
+    def get_reals(self, names: list[str]) -> list[float]:
+        """Read Float64 variables by name (not for the hot path)."""
+        return self._checked(
+            "fmi3GetFloat64", self.fmu.getFloat64, [self.value_reference(n) for n in names]
+        )
+
+    def _checked(self, call: str, function, *args, **kwargs):
+        try:
+            return function(*args, **kwargs)
+        except fmpy.fmi1.FMICallException as error:
+            raise FmuError(self.name, call, error.status) from None
+
+    def close(self) -> None:
+        """terminate, freeInstance and remove the extracted files (errors ignored)."""
+        for call in (self.fmu.terminate, self.fmu.freeInstance):
+            try:
+                call()
+            except Exception:  # noqa: BLE001 - an FMU that failed may refuse to terminate
+                pass
+        shutil.rmtree(self._unzip_dir, ignore_errors=True)
+
+
+def check_supported(description: ModelDescription, path: Path) -> None:
+    """UnsupportedFmuError unless ``description`` is a co-simulation FMU this master can run."""
+    if description.fmiVersion not in ("2.0", "3.0"):
+        raise UnsupportedFmuError(
+            f"{path.name}: FMI {description.fmiVersion} (supported: FMI 2.0 and 3.0)"
+        )
+    if description.coSimulation is None:
+        raise UnsupportedFmuError(f"{path.name}: no co-simulation interface (model exchange only)")
+    for variable in description.modelVariables:
+        if variable.causality not in ("input", "output"):
+            continue
+        if variable.type == "Clock":
+            raise UnsupportedFmuError(
+                f"{path.name}: {variable.causality} {variable.name!r} is a Clock "
+                "(FMI 3.0 clocks are not supported)"
+            )
+        if getattr(variable, "dimensions", None):
+            raise UnsupportedFmuError(
+                f"{path.name}: {variable.causality} {variable.name!r} is an array "
+                "(FMI 3.0 arrays are not supported)"
+            )
+        if variable.type not in KINDS and variable.type != "String":
+            raise UnsupportedFmuError(
+                f"{path.name}: {variable.causality} {variable.name!r} of type "
+                f"{variable.type} (supported: {', '.join(sorted(set(KINDS)))}"
+            )
+
+
+def open_fmu(
+    path: Path | str,
+    instance_name: str,
+    log: Callable[[LogMessage], None] | None = None,
+    model_description: ModelDescription | None = None,
+) -> FmuInstance | Fmu3Instance:
+    """Instantiate the co-simulation FMU at ``path``, FMI 2.0 or 3.0 (UnsupportedFmuError else)."""
+    description = model_description or fmpy.read_model_description(Path(path))
+    check_supported(description, Path(path))
+    instance_class = Fmu3Instance if description.fmiVersion == "3.0" else FmuInstance
+    return instance_class(path, instance_name, log=log, model_description=description)
 
 
 def exit_skipping_teardown(code: int) -> NoReturn:

@@ -1,4 +1,4 @@
-"""Fixed-step, multi-rate co-simulation master for FMI 2.0 co-simulation FMUs.
+"""Fixed-step, multi-rate co-simulation master for FMI 2.0 and 3.0 co-simulation FMUs.
 
 The algorithm, per macro step k from t_k to t_k + h:
 
@@ -19,6 +19,12 @@ arrays per instance, a copy plan per input, the FMI calls as closures over ready
 arguments, and for each phase of the cycle of periods the list of due instances.  The loop
 itself (:meth:`Master._simulate`, one macro step in the order above) does no lookups by
 name and no allocation beyond Python floats.
+
+Before that, every connection is checked (both ends exist, output to input, the same kind
+of value (:data:`pendulum3d.cosim.fmi.KINDS`), the same declared unit), every input no
+connection feeds is reported with the start value it keeps, and cycles of direct
+feedthrough (:func:`algebraic_loops`, from the FMUs' declared output dependencies) are
+reported and run with a one-macro-step delay, or refused.
 """
 
 from __future__ import annotations
@@ -35,16 +41,29 @@ import numpy as np
 
 from pendulum3d.cosim.fmi import (
     FMI2_WARNING,
+    KINDS,
     FmuError,
     FmuInstance,
     LogMessage,
     RealArray,
     ReferenceArray,
+    open_fmu,
     real_array,
     reference_array,
 )
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+#: What to do with a cycle of direct feedthrough: run it with a one-step delay on the
+#: connection that closes it (reported), or refuse to run.
+LOOP_POLICIES = ("delay", "refuse")
+#: The kind of value the loop keeps in ``out_values`` and ``in_values`` (fmi2Real[]).
+_FAST_KIND = "Float64"
+#: Category of the master's own messages in :attr:`MasterResult.log`.
+MASTER_CATEGORY = "cosim"
+
+
+class SystemDefinitionError(ValueError):
+    """A system that cannot run as declared: a bad connection or a refused loop."""
 
 
 @dataclass(frozen=True)
@@ -155,13 +174,24 @@ class _Instance:
         The outputs some connection reads: a fast instance reads only these after each
         step, the rest only before a recording instant.
     inputs : list of str
-        Its connected inputs, in the order of ``in_values``.
+        Its connected inputs.
     copy_plan : list of (int, ctypes array, int)
-        Per input: its index in ``in_values``, the source's ``out_values``, the index there.
+        Per Real input: its index in ``in_values``, the source's ``out_values``, the index
+        there.
+    typed_plan : list of (ctypes array, int, ctypes array, int)
+        Per input of another kind (Integer, Boolean, ...): its array and index, the
+        source's array of that type and the index there.
     output_order : list of str
-        ``connected`` then the other outputs: the layout of ``out_values``.
+        The connected Real outputs, the other Real outputs, then the outputs of other
+        kinds: the layout of ``out_values`` (what is recorded).
     out_values, in_values : ctypes arrays of fmi2Real
-        The latest outputs read and the inputs to set.
+        The latest outputs read (those of other kinds mirrored as floats) and the Real
+        inputs to set.
+    typed_outputs, typed_inputs : list of tuple
+        Per FMI type of another kind: (type, names, references, values, positions in
+        ``out_values``).
+    input_slots, output_slots : dict
+        Variable name -> (array, index) where the loop keeps its value.
     publish : callable
         ``publish(t)``: read the outputs that are valid from ``t`` on into ``out_values``
         (all of them for a slow instance, the connected ones for a fast instance).
@@ -174,8 +204,9 @@ class _Instance:
     """
 
     __slots__ = (
-        "name", "fmu", "every", "outputs", "connected", "inputs", "copy_plan",
-        "output_order", "out_values", "in_values", "publish", "read_unconnected",
+        "name", "fmu", "every", "outputs", "connected", "inputs", "copy_plan", "typed_plan",
+        "output_order", "out_values", "in_values", "typed_outputs", "typed_inputs",
+        "input_slots", "output_slots", "publish", "read_unconnected", "_read_everything",
         "copy_inputs", "set_and_step",
     )  # fmt: skip
 
@@ -184,45 +215,122 @@ class _Instance:
         self.outputs = [
             v.name
             for v in fmu.model_description.modelVariables
-            if v.causality == "output" and v.type == "Real"
+            if v.causality == "output" and v.type in KINDS
         ]
         self.connected: list[str] = []
         self.inputs: list[str] = []
         self.copy_plan: list[tuple[int, ctypes.Array, int]] = []
+        self.typed_plan: list[tuple[ctypes.Array, int, ctypes.Array, int]] = []
+
+    def kind(self, variable: str) -> str:
+        """The kind of value (:data:`pendulum3d.cosim.fmi.KINDS`) of ``variable``."""
+        return KINDS[self.fmu.variables[variable].type]
 
     def prepare(self, step: float) -> None:
         """Lay out the arrays and build the FMI calls, once ``connected`` and ``inputs``
-        are known (the copy plan, which needs every source's layout, comes after)."""
+        are known (the copy plan, which needs every source's layout, comes after).
+
+        Real (Float64) values live in ``out_values`` and ``in_values``; values of other
+        kinds in arrays of their own type per FMI type (``typed_outputs``,
+        ``typed_inputs``), mirrored into ``out_values`` for recording.
+        """
         fmu = self.fmu
-        self.output_order = self.connected + [n for n in self.outputs if n not in self.connected]
+        fast = [n for n in self.outputs if self.kind(n) == _FAST_KIND]
+        connected = [n for n in self.connected if self.kind(n) == _FAST_KIND]
+        typed = [n for n in self.outputs if self.kind(n) != _FAST_KIND]
+        self.output_order = connected + [n for n in fast if n not in connected] + typed
         self.out_values = real_array(len(self.output_order))
-        self.in_values = real_array(len(self.inputs))
-        n_connected = len(self.connected)
+        self.typed_outputs = self._typed_arrays(typed, len(fast))
+        fast_inputs = [n for n in self.inputs if self.kind(n) == _FAST_KIND]
+        self.in_values = real_array(len(fast_inputs))
+        self.typed_inputs = self._typed_arrays(
+            [n for n in self.inputs if self.kind(n) != _FAST_KIND], 0
+        )
+        self.input_slots = {name: (self.in_values, i) for i, name in enumerate(fast_inputs)}
+        self.output_slots = {name: (self.out_values, i) for i, name in enumerate(self.output_order)}
+        for arrays in (self.typed_inputs, self.typed_outputs):
+            for _, names, _, values, _ in arrays:
+                slots = self.input_slots if arrays is self.typed_inputs else self.output_slots
+                slots.update({name: (values, i) for i, name in enumerate(names)})
+        n_connected, n_fast = len(connected), len(fast)
+        typed_read = self._typed_reader()
         if self.every > 1:
-            self.publish = self._reader(0, len(self.output_order))
+            self.publish = self._with_typed(self._reader(0, n_fast), typed_read)
             self.read_unconnected = None
         else:
-            self.publish = self._reader(0, n_connected)
-            has_more = n_connected < len(self.output_order)
-            self.read_unconnected = self._reader(n_connected, None) if has_more else None
-        self.set_and_step = self._stepper(
-            reference_array([fmu.value_reference(n) for n in self.inputs]), self.every * step
+            self.publish = self._with_typed(self._reader(0, n_connected), typed_read)
+            has_more = n_connected < n_fast
+            self.read_unconnected = self._reader(n_connected, n_fast) if has_more else None
+        self._read_everything = self._with_typed(self._reader(0, n_fast), typed_read)
+        inputs = [
+            (fmi_type, references, values)
+            for fmi_type, names, references, values, _ in (
+                (self._fast_type(), fast_inputs,
+                 reference_array([fmu.value_reference(n) for n in fast_inputs]),
+                 self.in_values, None),
+                *self.typed_inputs,
+            )
+            if names
+        ]  # fmt: skip
+        self.set_and_step = fmu.stepper(inputs, self.every * step)
+
+    def _fast_type(self) -> str:
+        return "Float64" if self.fmu.model_description.fmiVersion == "3.0" else "Real"
+
+    def _typed_arrays(self, names: list[str], first: int) -> list[tuple]:
+        """Per FMI type of ``names``: (type, names, references, values, out_values index
+        of each name, from ``first``)."""
+        groups: dict[str, list[str]] = {}
+        for name in names:
+            groups.setdefault(self.fmu.variables[name].type, []).append(name)
+        arrays, position = [], first
+        for fmi_type, members in groups.items():
+            element = self.fmu.element_type(self.fmu.variables[members[0]])
+            references = reference_array([self.fmu.value_reference(n) for n in members])
+            positions = list(range(position, position + len(members)))
+            position += len(members)
+            arrays.append((fmi_type, members, references, (element * len(members))(), positions))
+        return arrays
+
+    def _typed_reader(self):
+        """``read(t)`` of the outputs of other kinds, mirrored into ``out_values``; None
+        when there are none (our FMUs)."""
+        if not self.typed_outputs:
+            return None
+        out_values = self.out_values
+        parts = tuple(
+            (self.fmu.reader(fmi_type, references, values), values, tuple(enumerate(positions)))
+            for fmi_type, _, references, values, positions in self.typed_outputs
         )
+
+        def read_typed(t):
+            for read, values, mirror in parts:
+                read(t)
+                for j, position in mirror:
+                    out_values[position] = values[j]
+
+        return read_typed
+
+    @staticmethod
+    def _with_typed(read_fast, read_typed):
+        """``read_fast`` alone (the loop of our FMUs) or followed by ``read_typed``."""
+        if read_typed is None:
+            return read_fast
+
+        def read(t):
+            read_fast(t)
+            read_typed(t)
+
+        return read
 
     def read_all(self, t: float) -> None:
         """Read every output (before the loop: the values after initialisation)."""
-        self._reader(0, None)(t)
+        self._read_everything(t)
 
     # The calls below are closures over ready ctypes arguments and local names: they run
     # up to four times per instance and macro step, where attribute lookups would add up.
-    def _reader(self, first: int, last: int | None):
-        """``read(t)``: outputs ``first:last`` of ``output_order`` into ``out_values``."""
-        last = len(self.output_order) if last is None else last
-        get_real, component, name = (
-            self.fmu.get_real_function,
-            self.fmu.component_pointer,
-            self.name,
-        )
+    def _reader(self, first: int, last: int):
+        """``read(t)``: Real outputs ``first:last`` of ``output_order`` into ``out_values``."""
         all_references = reference_array([self.fmu.value_reference(n) for n in self.output_order])
         references = (ReferenceArray * (last - first)).from_buffer_copy(
             all_references, first * ctypes.sizeof(ReferenceArray)
@@ -230,41 +338,26 @@ class _Instance:
         values = (RealArray * (last - first)).from_buffer(
             self.out_values, first * ctypes.sizeof(RealArray)
         )
-        size = ctypes.c_size_t(last - first)
-
-        def read(t):
-            status = get_real(component, references, size, values)
-            if status > FMI2_WARNING:
-                raise FmuError(name, "fmi2GetReal", status, t)
-
-        return read
+        return self.fmu.reader(self._fast_type(), references, values)
 
     def copier(self):
-        """``copy_inputs()`` following the complete ``copy_plan``."""
+        """``copy_inputs()`` following the complete ``copy_plan`` (and ``typed_plan``)."""
         plan, in_values = tuple(self.copy_plan), self.in_values
+        typed_plan = tuple(self.typed_plan)
 
         def copy_inputs():
             for target_index, source_values, source_index in plan:
                 in_values[target_index] = source_values[source_index]
 
-        return copy_inputs
+        if not typed_plan:
+            return copy_inputs
 
-    def _stepper(self, in_references: ctypes.Array, period: float):
-        component, name = self.fmu.component_pointer, self.name
-        set_real, do_step = self.fmu.set_real_function, self.fmu.do_step_function
-        in_values, n_inputs = self.in_values, len(self.inputs)
-        size = ctypes.c_size_t(n_inputs)
+        def copy_all_inputs():
+            copy_inputs()
+            for target_values, target_index, source_values, source_index in typed_plan:
+                target_values[target_index] = source_values[source_index]
 
-        def set_and_step(t):
-            if n_inputs:
-                status = set_real(component, in_references, size, in_values)
-                if status > FMI2_WARNING:
-                    raise FmuError(name, "fmi2SetReal", status, t)
-            status = do_step(component, t, period, 1)
-            if status > FMI2_WARNING:
-                raise FmuError(name, "fmi2DoStep", status, t)
-
-        return set_and_step
+        return copy_all_inputs
 
     def time_calls(self, timers: dict[str, float]) -> None:
         """Add the wall time of this instance's FMI calls to ``timers[name]`` (profiling)."""
@@ -342,7 +435,11 @@ class Master:
         Checked at every recording instant.
     log : callable, optional
         Receives FMU log messages as they arrive (those of status warning or worse are
-        also kept in :attr:`MasterResult.log`).
+        also kept in :attr:`MasterResult.log`), and the master's own reports (category
+        ``cosim``): unconnected inputs, algebraic loops.
+    algebraic_loops : {"delay", "refuse"}
+        A cycle of direct feedthrough runs with a one-macro-step delay on the connection
+        that closes it, reported (``delay``), or :class:`SystemDefinitionError`.
     """
 
     def __init__(
@@ -354,9 +451,15 @@ class Master:
         output_interval: float = 0.01,
         limits: Sequence[Limit] = (),
         log: Callable[[LogMessage], None] | None = None,
+        algebraic_loops: str = "delay",
     ):
         if algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm {algorithm!r}: allowed {', '.join(ALGORITHMS)}")
+        if algebraic_loops not in LOOP_POLICIES:
+            raise ValueError(
+                f"algebraic_loops {algebraic_loops!r}: allowed {', '.join(LOOP_POLICIES)}"
+            )
+        self.algebraic_loops = algebraic_loops
         self.specs = list(instances)
         self.connections = list(connections)
         self.step = step
@@ -387,10 +490,12 @@ class Master:
         instances: list[_Instance] = []
         try:
             for spec in self.specs:
-                fmu = FmuInstance(spec.path, spec.name, log=self._on_log)
+                fmu = open_fmu(spec.path, spec.name, log=self._on_log)
                 every = 1 if spec.period is None else _multiple(spec.period, self.step, spec.name)
                 instances.append(_Instance(spec, fmu, every))
             self._connect({instance.name: instance for instance in instances})
+            self._handle_loops(instances)
+            self._report_unconnected(instances)
             for instance, spec in zip(instances, self.specs, strict=True):
                 instance.fmu.set_start_values(spec.start_values)
                 instance.fmu.initialize(start_time, stop_time)
@@ -409,19 +514,8 @@ class Master:
     def _connect(self, by_name: dict[str, _Instance]) -> None:
         """Check every connection, lay out each instance's arrays and its copy plan."""
         for connection in self.connections:
+            check_connection(connection, {name: i.fmu for name, i in by_name.items()})
             source_name, source_variable, target_name, target_variable = connection.split()
-            for name, variable, role in (
-                (source_name, source_variable, "output"),
-                (target_name, target_variable, "input"),
-            ):
-                if name not in by_name:
-                    raise KeyError(f"connection {connection}: no instance {name!r}")
-                declared = by_name[name].fmu.variables.get(variable)
-                if declared is None or declared.causality != role:
-                    raise KeyError(
-                        f"connection {connection.source} -> {connection.target}: "
-                        f"{by_name[name].fmu.path.name} has no {role} {variable!r}"
-                    )
             source = by_name[source_name]
             if source_variable not in source.connected:
                 source.connected.append(source_variable)
@@ -431,15 +525,40 @@ class Master:
         for connection in self.connections:
             source_name, source_variable, target_name, target_variable = connection.split()
             source, target = by_name[source_name], by_name[target_name]
-            target.copy_plan.append(
-                (
-                    target.inputs.index(target_variable),
-                    source.out_values,
-                    source.output_order.index(source_variable),
-                )
-            )
+            target_values, target_index = target.input_slots[target_variable]
+            source_values, source_index = source.output_slots[source_variable]
+            if target_values is target.in_values:
+                target.copy_plan.append((target_index, source_values, source_index))
+            else:
+                target.typed_plan.append((target_values, target_index, source_values, source_index))
         for instance in by_name.values():
             instance.copy_inputs = instance.copier()
+
+    def _report_unconnected(self, instances: list[_Instance]) -> None:
+        """A message per input that no connection feeds, with the start value it keeps."""
+        for instance in instances:
+            spec = next(s for s in self.specs if s.name == instance.name)
+            for variable in instance.fmu.model_description.modelVariables:
+                if variable.causality != "input" or variable.name in instance.inputs:
+                    continue
+                value = spec.start_values.get(variable.name, variable.start)
+                self._on_log(
+                    LogMessage(
+                        instance.name, FMI2_WARNING, MASTER_CATEGORY,
+                        f"input {variable.name!r} is not connected: it keeps its start value "
+                        f"{value}",
+                    )
+                )  # fmt: skip
+
+    def _handle_loops(self, instances: list[_Instance]) -> None:
+        """Report the cycles of direct feedthrough; refuse them if so configured."""
+        order = [i.name for i in instances]
+        fmus = {i.name: i.fmu for i in instances}
+        for loop in algebraic_loops(fmus, self.connections):
+            text = describe_loop(loop, order, self.algorithm)
+            if self.algebraic_loops == "refuse":
+                raise SystemDefinitionError(f"{text}; refused (algebraic_loops: refuse)")
+            self._on_log(LogMessage(loop[0].split(".")[0], FMI2_WARNING, MASTER_CATEGORY, text))
 
     # -- the loop ----------------------------------------------------------------------------
     def _simulate(self, instances, n_steps, start_time, progress, profile) -> MasterResult:
@@ -530,9 +649,199 @@ class Master:
 
     def _last_error_text(self, instance_name: str) -> str:
         for message in reversed(self._kept_log):
-            if message.instance == instance_name:
+            if message.instance == instance_name and message.category != MASTER_CATEGORY:
                 return message.text.strip().splitlines()[-1] if message.text.strip() else ""
         return ""
+
+
+class DeclaredFmu:
+    """An FMU's declarations as :func:`check_connection` and :func:`algebraic_loops` read
+    them, without instantiating it."""
+
+    def __init__(self, path: Path, model_description):
+        self.path, self.model_description = Path(path), model_description
+        self.variables = {v.name: v for v in model_description.modelVariables}
+
+
+def check_connection(connection: Connection, fmus: dict) -> None:
+    """SystemDefinitionError unless ``connection`` joins an output to an input of the same
+    kind of value and the same declared unit (a missing unit matches any)."""
+    source_name, source_variable, target_name, target_variable = connection.split()
+    ends = []
+    for name, variable, role in (
+        (source_name, source_variable, "output"),
+        (target_name, target_variable, "input"),
+    ):
+        if name not in fmus:
+            raise SystemDefinitionError(
+                f"connection {connection.source} -> {connection.target}: no instance {name!r} "
+                f"(instances: {', '.join(fmus)})"
+            )
+        declared = fmus[name].variables.get(variable)
+        if declared is None:
+            raise SystemDefinitionError(
+                f"connection {connection.source} -> {connection.target}: "
+                f"{fmus[name].path.name} has no variable {variable!r}"
+            )
+        ends.append((f"{name}.{variable}", declared, role))
+    (source_end, source, _), (target_end, target, _) = ends
+    for end, declared, role in ends:
+        if declared.causality != role:
+            raise SystemDefinitionError(
+                f"connection {source_end} -> {target_end}: {end} is "
+                f"{'an' if declared.causality[0] in 'aeiou' else 'a'} {declared.causality}, "
+                f"the {'source' if role == 'output' else 'target'} must be an {role}"
+            )
+    kinds = [KINDS.get(v.type, v.type) for v in (source, target)]
+    if kinds[0] != kinds[1] or kinds[0] not in KINDS.values():
+        raise SystemDefinitionError(
+            f"connection {source_end} -> {target_end}: types differ or cannot be connected "
+            f"({source_end} is {source.type}, {target_end} is {target.type})"
+        )
+    units = [_unit(v) for v in (source, target)]
+    if units[0] and units[1] and units[0] != units[1]:
+        raise SystemDefinitionError(
+            f"connection {source_end} -> {target_end}: units differ ({source_end} in "
+            f"{units[0]}, {target_end} in {units[1]}; no unit conversion)"
+        )
+
+
+def _unit(variable) -> str:
+    """The declared unit of ``variable`` (its own or its declared type's), or ''."""
+    unit = getattr(variable, "unit", None)
+    if unit is None and getattr(variable, "declaredType", None) is not None:
+        unit = getattr(variable.declaredType, "unit", None)
+    return unit or ""
+
+
+def feedthrough(description) -> dict[str, set[str]]:
+    """Output -> the inputs it depends on directly (ModelStructure), of one FMU.
+
+    An output declared without ``dependencies`` depends on every input (FMI 2.0 and 3.0).
+    """
+    inputs = {v.name for v in description.modelVariables if v.causality == "input"}
+    depends: dict[str, set[str]] = {}
+    for unknown in description.outputs:
+        if unknown.dependencies is None:
+            depends[unknown.variable.name] = set(inputs)
+        else:
+            depends[unknown.variable.name] = {v.name for v in unknown.dependencies} & inputs
+    return depends
+
+
+def algebraic_loops(fmus: dict, connections: Sequence[Connection]) -> list[list[str]]:
+    """Cycles of direct feedthrough: each as the ``instance.variable`` ports it passes.
+
+    The graph joins each connection's output to its input and, inside an instance, each
+    input to the outputs that depend on it directly.  One cycle per strongly connected
+    set of ports, starting at its first port in the order of ``fmus``.
+
+    Parameters
+    ----------
+    fmus : dict
+        Instance name -> FmuInstance (or anything with ``model_description``), in order.
+    connections : sequence of Connection
+    """
+    edges: dict[str, list[str]] = {}
+    for connection in connections:
+        edges.setdefault(connection.source, []).append(connection.target)
+    for name, fmu in fmus.items():
+        for output, inputs in feedthrough(fmu.model_description).items():
+            for variable in sorted(inputs):
+                edges.setdefault(f"{name}.{variable}", []).append(f"{name}.{output}")
+    rank = {name: k for k, name in enumerate(fmus)}
+    loops = []
+    for component in _strongly_connected(edges):
+        if len(component) < 2:
+            continue
+        start = min(component, key=lambda port: (rank[port.split(".")[0]], port))
+        loops.append(_cycle_through(start, edges, set(component)))
+    return sorted(loops, key=lambda loop: (rank[loop[0].split(".")[0]], loop[0]))
+
+
+def describe_loop(loop: list[str], order: list[str], algorithm: str) -> str:
+    """One line: the instances of ``loop`` and where the master delays it."""
+    instances = list(dict.fromkeys(port.split(".")[0] for port in loop))
+    chain = " -> ".join(loop + [loop[0]])
+    if algorithm == "jacobi":
+        delay = "Jacobi delays every connection by one macro step"
+    else:
+        rank = {name: k for k, name in enumerate(order)}
+        pairs = zip(loop, loop[1:] + loop[:1], strict=True)
+        back = [
+            (a, b) for a, b in pairs
+            if a.split(".")[0] != b.split(".")[0] and rank[b.split(".")[0]] <= rank[a.split(".")[0]]
+        ]  # fmt: skip
+        delayed = ", ".join(f"{a} -> {b}" for a, b in back)
+        delay = f"run with a one-macro-step delay on {delayed} (Jacobi's delay on that connection)"
+    return f"algebraic loop of direct feedthrough through {', '.join(instances)} ({chain}): {delay}"
+
+
+def _strongly_connected(edges: dict[str, list[str]]) -> list[list[str]]:
+    """Tarjan's strongly connected components of the directed graph ``edges``."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components: list[list[str]] = []
+    nodes = list(dict.fromkeys([*edges, *(t for targets in edges.values() for t in targets)]))
+    for root in nodes:
+        if root in index:
+            continue
+        work = [(root, iter(edges.get(root, ())))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, successors = work[-1]
+            advanced = False
+            for successor in successors:
+                if successor not in index:
+                    index[successor] = low[successor] = len(index)
+                    stack.append(successor)
+                    on_stack.add(successor)
+                    work.append((successor, iter(edges.get(successor, ()))))
+                    advanced = True
+                    break
+                if successor in on_stack:
+                    low[node] = min(low[node], index[successor])
+            if advanced:
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.append(member)
+                    if member == node:
+                        break
+                components.append(component)
+    return components
+
+
+def _cycle_through(start: str, edges: dict[str, list[str]], members: set[str]) -> list[str]:
+    """A shortest cycle from ``start`` back to it inside ``members`` (breadth first)."""
+    previous: dict[str, str] = {}
+    frontier = [start]
+    while frontier:
+        following = []
+        for node in frontier:
+            for successor in edges.get(node, ()):
+                if successor not in members:
+                    continue
+                if successor == start:
+                    path = [node]
+                    while path[-1] != start:
+                        path.append(previous[path[-1]])
+                    return path[::-1]
+                if successor not in previous:
+                    previous[successor] = node
+                    following.append(successor)
+        frontier = following
+    return [start]
 
 
 class _InterruptFlag:

@@ -406,5 +406,8 @@ class ModelSlave(Fmi2Slave):
         if outputs is not None:
             initial_unknowns = SubElement(structure, "InitialUnknowns")
             for unknown in outputs:
+                # values change only in do_step: no output depends directly on an input
+                # (a missing attribute would say "on every input": an algebraic loop)
+                unknown.set("dependencies", "")
                 SubElement(initial_unknowns, "Unknown", index=unknown.get("index"))
         return root
