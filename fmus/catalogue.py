@@ -52,6 +52,7 @@ FMUS: dict[str, FmuSource] = {
         FmuSource("Pendulum3D", "pendulum3d_plant.py", ("plant",)),
         FmuSource("Camera", "pendulum3d_camera.py", ("camera", "plant")),
         FmuSource("Reference", "pendulum3d_reference.py", ("controllers",)),
+        FmuSource("AngleFilter", "pendulum3d_angle_filter.py", ("camera",)),
         *(
             FmuSource(info.model_identifier, f"pendulum3d_{info.id}.py", ("controllers",), info)
             for info in CONTROLLERS.values()
@@ -66,6 +67,7 @@ def slave_classes() -> dict[str, type]:
     For the direct-call baseline, which runs the shells' own initialisation and then their
     pure models without FMI; importing the shells pulls in pythonfmu and OpenCV.
     """
+    from pendulum3d.fmus.AngleFilter.pendulum3d_angle_filter import AngleFilter
     from pendulum3d.fmus.Camera.pendulum3d_camera import Camera
     from pendulum3d.fmus.FeedbackLinearization.pendulum3d_feedback_linearization import (
         FeedbackLinearization,
@@ -87,5 +89,6 @@ def slave_classes() -> dict[str, type]:
     classes = (
         Pendulum3D, Camera, Reference, Pid, StateFeedback, FeedbackLinearization, Mrac,
         StateFeedbackTracking, MracTracking, RobustTracking, FeedbackLinearizationMrac,
+        AngleFilter,
     )  # fmt: skip
     return {slave.__name__: slave for slave in classes}
