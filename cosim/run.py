@@ -16,12 +16,7 @@ from pendulum3d.cosim.build import build_all
 from pendulum3d.cosim.master import Master, StopInfo
 from pendulum3d.cosim.metrics import compute_metrics, default_window_start
 from pendulum3d.cosim.scenario import Scenario, load_scenario
-from pendulum3d.cosim.system import (
-    CONNECTIONS,
-    column_order,
-    fall_limits,
-    instances_in_order,
-)
+from pendulum3d.cosim.system import assemble, column_order, fall_limits
 
 
 @dataclass
@@ -94,6 +89,11 @@ def run_scenario(
             algorithm=algorithm,
             fmu_dir=fmu_dir,
         )
+    if not scenario.default_loop:
+        return run_system(
+            scenario, out_dir=out_dir, fmu_dir=fmu_dir, progress=progress, profile=profile,
+            write=write,
+        )  # fmt: skip
     info = CONTROLLERS[scenario.controller_id]
     if info.problem != scenario.problem:
         print(
@@ -101,13 +101,17 @@ def run_scenario(
             f"controller but the reference is a {scenario.problem} problem",
             file=sys.stderr,
         )
+    instances, connections = assemble(
+        scenario.components, our_fmus(scenario, fmu_dir), scenario.system
+    )
     master = Master(
-        instances_in_order(scenario.components, our_fmus(scenario, fmu_dir)),
-        CONNECTIONS,
+        instances,
+        connections,
         step=scenario.step,
         algorithm=scenario.algorithm,
         output_interval=scenario.output_interval,
         limits=fall_limits(scenario.fall_limit),
+        algebraic_loops="delay" if scenario.system is None else scenario.system.algebraic_loops,
     )
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
     result = master.run(scenario.stop_time, progress=callback, profile=profile)
@@ -115,6 +119,7 @@ def run_scenario(
     metrics = run_metrics(
         scenario, columns, result.stop, result.steps, result.wall_time_s, result.profile
     )
+    metrics["fmus"] = fmu_labels(instances)
     destination = None
     if write:
         destination = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
@@ -135,8 +140,78 @@ def run_scenario(
 
 def our_fmus(scenario: Scenario, fmu_dir: Path | str | None = None) -> dict[str, Path]:
     """Our FMUs the scenario uses, built into ``fmu_dir`` if missing or stale."""
-    ours = [c.model_identifier for c in scenario.components.values() if c.fmu is None]
+    components = list(scenario.components.values())
+    if scenario.system is not None:
+        components += scenario.system.components.values()
+    ours = [c.model_identifier for c in components if c.fmu is None]
     return build_all(fmu_dir, only=ours)
+
+
+def fmu_labels(instances) -> dict[str, str]:
+    """Instance -> the FMU that ran it: ``ModelIdentifier (file)``."""
+    import fmpy
+
+    return {
+        spec.name: f"{fmpy.read_model_description(str(spec.path)).coSimulation.modelIdentifier}"
+        f" ({spec.path.name})"
+        for spec in instances
+    }
+
+
+def run_system(
+    scenario: Scenario,
+    *,
+    out_dir: Path | str | None = None,
+    fmu_dir: Path | str | None = None,
+    progress: Callable[[float, float], None] | None = None,
+    profile: bool = False,
+    write: bool = True,
+    instances=None,
+    connections=None,
+    start_time: float = 0.0,
+) -> RunResult:
+    """Run a system that is not the loop (``system.loop: none``, an SSP file).
+
+    No closed-loop metrics and no plots: the metrics are the run's (stop, speed) and the
+    FMUs that ran.  ``instances`` and ``connections`` default to the scenario's system.
+    """
+    if instances is None:
+        instances, connections = assemble({}, our_fmus(scenario, fmu_dir), scenario.system)
+    master = Master(
+        instances,
+        connections,
+        step=scenario.step,
+        algorithm=scenario.algorithm,
+        output_interval=scenario.output_interval,
+        algebraic_loops=scenario.system.algebraic_loops,
+    )
+    callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
+    result = master.run(
+        scenario.stop_time, start_time=start_time, progress=callback, profile=profile
+    )
+    stop, wall_time = result.stop, result.wall_time_s
+    simulated = result.steps * scenario.step
+    metrics = {
+        "scenario": scenario.name,
+        "controller": None,
+        "algorithm": scenario.algorithm,
+        "fmus": fmu_labels(instances),
+        "completed": stop is None,
+        "stop_reason": None if stop is None else stop.message,
+        "simulated_time_s": simulated,
+        "steps": result.steps,
+        "wall_time_s": wall_time,
+        "realtime_factor": simulated / wall_time if wall_time > 0 else math.inf,
+    }
+    destination = None
+    if write:
+        destination = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
+        from pendulum3d.cosim.results import write_run
+
+        write_run(destination, result.columns, metrics, scenario.document)
+    return RunResult(
+        scenario, result.columns, metrics, stop, destination, result.profile, result.log
+    )
 
 
 def run_metrics(

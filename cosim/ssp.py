@@ -1,9 +1,10 @@
 """A scenario's system as an SSP 1.0 archive (``cosim export SCENARIO --ssp FILE``).
 
 The archive holds ``SystemStructure.ssd`` and the FMUs under ``resources/``.  The SSD
-describes the same system :func:`pendulum3d.cosim.run.run_scenario` simulates: the four
-instances of :data:`pendulum3d.cosim.system.ORDER` with the connections of
-:data:`pendulum3d.cosim.system.CONNECTIONS`, and as
+describes the same system :func:`pendulum3d.cosim.run.run_scenario` simulates: the
+instances and connections of :func:`pendulum3d.cosim.system.assemble` (the four of
+:data:`pendulum3d.cosim.system.ORDER` with :data:`pendulum3d.cosim.system.CONNECTIONS`,
+and whatever a ``system`` section adds) in Gauss-Seidel order, and as
 ParameterBindings (inline ParameterValues) every start value the scenario sets, seed and
 designed gains included.  The default experiment carries start and stop time and, in the
 OSP annotation that OSP libcosim reads, the fixed master step; the camera's period is its
@@ -31,7 +32,7 @@ import fmpy
 from pendulum3d.cosim.fmi import NANOSECONDS
 from pendulum3d.cosim.run import our_fmus
 from pendulum3d.cosim.scenario import Scenario, load_scenario
-from pendulum3d.cosim.system import CONNECTIONS, instances_in_order
+from pendulum3d.cosim.system import assemble
 from pendulum3d.fmus.glue import UNITS
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -73,9 +74,9 @@ def system_structure(scenario: Scenario, fmu_paths: dict[str, Path]) -> tuple[by
     resources : dict
         Archive name (``resources/<file>.fmu``) -> FMU path on disk.
     """
-    instances = instances_in_order(scenario.components, fmu_paths)
+    instances, connections = assemble(scenario.components, fmu_paths, scenario.system)
     used: dict[str, set[str]] = {spec.name: set() for spec in instances}
-    for connection in CONNECTIONS:
+    for connection in connections:
         source, source_variable, target, target_variable = connection.split()
         used[source].add(source_variable)
         used[target].add(target_variable)
@@ -131,11 +132,11 @@ def system_structure(scenario: Scenario, fmu_paths: dict[str, Path]) -> tuple[by
             annotation = _osp_annotation(component, "ssd")
             SubElement(annotation, _tag("osp", "StepSizeHint"), {"value": _number(spec.period)})
 
-    connections = SubElement(system, _tag("ssd", "Connections"))
-    for connection in CONNECTIONS:
+    listing = SubElement(system, _tag("ssd", "Connections"))
+    for connection in connections:
         source, source_variable, target, target_variable = connection.split()
         SubElement(
-            connections,
+            listing,
             _tag("ssd", "Connection"),
             {
                 "startElement": source,

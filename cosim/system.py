@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pendulum3d.cosim.master import Connection, InstanceSpec, Limit
+from pendulum3d.cosim.master import Connection, InstanceSpec, Limit, SystemDefinitionError
 from pendulum3d.plant.model import STATE_NAMES
 
 #: Scenario sections, one per instance, in the order results list their columns.
@@ -127,12 +127,73 @@ def instances_in_order(components: dict, fmu_paths: dict[str, Path]) -> list[Ins
     ]
 
 
-def column_order(columns: dict) -> dict:
+def assemble(components: dict, fmu_paths: dict[str, Path], section=None):
+    """The instances in Gauss-Seidel order and the connections of a scenario.
+
+    Without a ``system`` section (``section`` None): :func:`instances_in_order` and
+    :data:`CONNECTIONS`, the loop exactly.  With one
+    (:class:`pendulum3d.cosim.scenario.system_section.SystemSection`): the loop (unless
+    ``loop: none``) without the removed connections and those whose input an added
+    connection feeds, plus the added instances and connections, in the section's order or
+    with each added instance just before the first instance its outputs feed.
+
+    Returns
+    -------
+    instances : list of InstanceSpec
+    connections : list of Connection
+    """
+    if section is None:
+        return instances_in_order(components, fmu_paths), list(CONNECTIONS)
+    default = section.loop == "default"
+    base = list(CONNECTIONS) if default else []
+    for removed in section.remove:
+        if removed not in base:
+            raise SystemDefinitionError(
+                f"system.remove: {removed.source} -> {removed.target} is not a connection "
+                "of the loop"
+            )
+        base.remove(removed)
+    fed = {connection.target for connection in section.connections}
+    connections = [c for c in base if c.target not in fed] + list(section.connections)
+    targets = [c.target for c in connections]
+    twice = sorted({t for t in targets if targets.count(t) > 1})
+    if twice:
+        raise SystemDefinitionError(f"input {twice[0]} is fed by two connections")
+    specs = instances_in_order(components, fmu_paths) if default else []
+    for name, component in section.components.items():
+        specs.append(_spec(name, component, fmu_paths))
+    if section.order is not None:
+        by_name = {spec.name: spec for spec in specs}
+        if sorted(section.order) != sorted(by_name):
+            raise SystemDefinitionError(
+                f"system.order {section.order} must list every instance once: {', '.join(by_name)}"
+            )
+        return [by_name[name] for name in section.order], connections
+    ordered = specs[: len(specs) - len(section.components)]
+    for spec in specs[len(ordered) :]:
+        consumers = {
+            c.target.split(".")[0] for c in connections if c.source.split(".")[0] == spec.name
+        }
+        position = next(
+            (k for k, other in enumerate(ordered) if other.name in consumers), len(ordered)
+        )
+        ordered.insert(position, spec)
+    return ordered, connections
+
+
+def _spec(name: str, component, fmu_paths: dict[str, Path]) -> InstanceSpec:
+    path = component.fmu or fmu_paths[component.model_identifier]
+    return InstanceSpec(name, Path(path), dict(component.start_values), component.period)
+
+
+def column_order(columns: dict, instances: tuple[str, ...] = INSTANCES) -> dict:
     """``columns`` (``time`` and ``instance.variable``) grouped by instance, as in
-    :data:`INSTANCES`."""
-    return {
+    ``instances`` (default :data:`INSTANCES`), then those of any other instance."""
+    first = ("time", *(f"{instance}." for instance in instances))
+    ordered = {
         name: values
-        for group in ("time", *(f"{instance}." for instance in INSTANCES))
+        for group in first
         for name, values in columns.items()
         if name == group or name.startswith(group)
     }
+    return {**ordered, **{name: v for name, v in columns.items() if name not in ordered}}

@@ -23,7 +23,10 @@ def add_parser(subparsers) -> None:
     parser.add_argument(
         "scenario",
         type=Path,
-        help="scenario YAML file (scenarios/circle_ramp.yaml) or a shipped one's name",
+        help=(
+            "scenario YAML file (scenarios/circle_ramp.yaml), a shipped one's name, or an "
+            "SSP 1.0 archive (FILE.ssp, docs/systems.md)"
+        ),
     )
     parser.add_argument(
         "--out", type=Path, metavar="DIR", help="results folder (default: results/<scenario name>)"
@@ -53,6 +56,8 @@ def main(args) -> int:
     from pendulum3d.cosim.run import ProgressBar, run_scenario
     from pendulum3d.cosim.scenario import ScenarioError, load_scenario
 
+    if args.scenario.suffix == ".ssp":
+        return _run_ssp(args)
     try:
         scenario = load_scenario(
             args.scenario,
@@ -78,26 +83,69 @@ def main(args) -> int:
         return EXIT_BAD_INPUT
     bar.close()
     _print_summary(result)
-    if result.stop is None or result.metrics["fell"]:
+    if result.stop is None or result.metrics.get("fell"):
+        return 0
+    return EXIT_INTERRUPTED if result.stop.kind == "interrupted" else EXIT_FAILED
+
+
+def _run_ssp(args) -> int:
+    """``cosim run FILE.ssp``: the archive's system in our master (no loop metrics)."""
+    from pendulum3d.cosim.results import OutputError, check_destination
+    from pendulum3d.cosim.run import ProgressBar, run_system
+    from pendulum3d.cosim.scenario import ScenarioError
+    from pendulum3d.cosim.ssp_import import load_ssp
+
+    if args.controller is not None:
+        print("cosim run: error: --controller: not for an SSP file", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        system = load_ssp(args.scenario, stop_time=args.stop_time, algorithm=args.algorithm)
+        if args.out is not None:
+            check_destination(args.out)
+    except (ScenarioError, OutputError) as error:
+        print(f"cosim run: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    bar = ProgressBar(system.scenario.name)
+    try:
+        result = run_system(
+            system.scenario, out_dir=args.out, progress=bar, profile=args.profile,
+            instances=system.instances, connections=system.connections,
+            start_time=system.start_time,
+        )  # fmt: skip
+    finally:
+        bar.close()
+        system.close()
+    _print_summary(result)
+    if result.stop is None:
         return 0
     return EXIT_INTERRUPTED if result.stop.kind == "interrupted" else EXIT_FAILED
 
 
 def _print_summary(result) -> None:
     m = result.metrics
+    ran = "system" if m["controller"] is None else f"controller {m['controller']}"
     print(
-        f"{m['scenario']}: controller {m['controller']} ({m['algorithm']}), "
+        f"{m['scenario']}: {ran} ({m['algorithm']}), "
         f"{m['simulated_time_s']:.3f} s simulated in {m['wall_time_s']:.2f} s "
         f"({m['realtime_factor']:.1f}x real time)"
     )
+    labels = m.get("fmus", {})
+    if m["controller"] is not None and "controller" in labels:
+        print(f"  controller FMU: {labels['controller']}")
+    elif m["controller"] is None:
+        print("  FMUs: " + ", ".join(f"{name} {label}" for name, label in labels.items()))
     for message in result.log:
         print(f"  {message.instance}: {message.text.strip()}", file=sys.stderr)
     if result.stop is not None:
-        prefix = "warning" if m["fell"] else "error"
+        prefix = "warning" if m.get("fell") else "error"
         print(
             f"cosim run: {prefix}: {result.stop.message}; results up to then are kept",
             file=sys.stderr,
         )
+    if m["controller"] is None:
+        if result.out_dir is not None:
+            print(f"  results in {result.out_dir}/")
+        return
     print(
         f"  max |psi| {m['max_abs_psi_deg']:.3f} deg, "
         f"max |vartheta| {m['max_abs_vartheta_deg']:.3f} deg, "

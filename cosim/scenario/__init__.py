@@ -20,7 +20,14 @@ from pendulum3d.cosim.fmu_archive import (
     parameter_table,
     read_description,
 )
-from pendulum3d.cosim.master import ALGORITHMS
+from pendulum3d.cosim.master import (
+    ALGORITHMS,
+    DeclaredFmu,
+    SystemDefinitionError,
+    algebraic_loops,
+    check_connection,
+    describe_loop,
+)
 from pendulum3d.cosim.scenario.design import designed_gains
 from pendulum3d.cosim.scenario.overrides import apply_overrides
 from pendulum3d.cosim.scenario.schema import (
@@ -38,14 +45,17 @@ from pendulum3d.cosim.scenario.schema import (
     section_values,
     unknown_key,
 )
+from pendulum3d.cosim.scenario.system_section import read_system
 from pendulum3d.cosim.system import (
     DEFAULT_FALL_LIMIT_DEG,
     DEFAULT_FMUS,
     INSTANCES,
+    assemble,
     camera_period,
     interface_of,
     share_parameters,
 )
+from pendulum3d.fmus.catalogue import FMUS
 
 __all__ = [
     "Component",
@@ -95,6 +105,8 @@ def load_scenario(
             raise unknown_key(source, str(key), str(key), TOP_LEVEL)
     document = apply_overrides(document, source, controller, stop_time, algorithm)
     settings = _settings(source, document, stem)
+    if "system" in document and (document["system"] or {}).get("loop") == "none":
+        return _generic_system(source, document, settings, controller, fmu_dir)
 
     sections = {
         instance: dict(mapping(source, instance, document.get(instance) or {}))
@@ -116,7 +128,7 @@ def load_scenario(
     foreign = {
         instance: _foreign_path(source, instance, sections[instance]) for instance in INSTANCES
     }
-    ours = {models[i] for i in INSTANCES if foreign[i] is None}
+    ours = {models[i] for i in INSTANCES if foreign[i] is None} | _our_system_fmus(document)
     built = build_all(fmu_dir, only=ours)
     components: dict[str, Component] = {}
     for instance in INSTANCES:
@@ -147,6 +159,10 @@ def load_scenario(
     if camera_values.get("period") is not None:
         multiple_of_step(source, "camera.period", camera_values["period"], settings["step"])
     camera.period = camera_period(camera_values)
+    system = None
+    if document.get("system") is not None:
+        system = read_system(source, document["system"], settings["step"], INSTANCES, built)
+        _check_assembly(source, components, built, system)
 
     window_start = settings.pop("window_start")
     resolved = {**document, **settings}
@@ -161,6 +177,73 @@ def load_scenario(
         controller_design=controller_design,
         components=components,
         document=resolved,
+        system=system,
+        **{
+            key: settings[key]
+            for key in ("name", "stop_time", "step", "output_interval", "seed", "algorithm")
+        },
+    )
+
+
+def _our_system_fmus(document: dict) -> set[str]:
+    """Model identifiers of ours that the ``system`` section's instances name."""
+    section = document.get("system")
+    instances = section.get("instances") if isinstance(section, dict) else None
+    if not isinstance(instances, dict):
+        return set()
+    names = {entry.get("fmu") for entry in instances.values() if isinstance(entry, dict)}
+    return {name for name in names if isinstance(name, str) and name in FMUS}
+
+
+def _check_assembly(source: str, components: dict, built: dict, system) -> None:
+    """ScenarioError (key ``system``) if the assembled system's connections or order are
+    wrong: checked here, against the FMUs' model descriptions, not when the run starts."""
+    try:
+        specs, connections = assemble(components, built, system)
+        descriptions = {
+            spec.name: DeclaredFmu(spec.path, read_description(spec.path)) for spec in specs
+        }
+        for connection in connections:
+            check_connection(connection, descriptions)
+        if system.algebraic_loops == "refuse":
+            loops = algebraic_loops(descriptions, connections)
+            if loops:
+                raise SystemDefinitionError(
+                    describe_loop(loops[0], [s.name for s in specs], "gauss-seidel")
+                    + "; refused (algebraic_loops: refuse)"
+                )
+    except SystemDefinitionError as error:
+        raise ScenarioError(source, "system", "...", str(error)) from None
+
+
+def _generic_system(source, document, settings, controller, fmu_dir) -> Scenario:
+    """A scenario with ``system.loop: none``: only the system's instances and connections."""
+    if controller is not None:
+        raise ScenarioError("command line", "--controller", controller,
+                            "only for scenarios that run the loop (system.loop: none)")  # fmt: skip
+    for instance in INSTANCES:
+        if instance in document:
+            raise ScenarioError(
+                source, instance, "...",
+                "no section of the loop's instances with system.loop: none (declare the "
+                "instance under system.instances)",
+            )  # fmt: skip
+    built = build_all(fmu_dir, only=_our_system_fmus(document))
+    system = read_system(source, document["system"], settings["step"], (), built)
+    if not system.components:
+        raise ScenarioError(source, "system.instances", None, "at least one instance")
+    _check_assembly(source, {}, built, system)
+    window_start = settings.pop("window_start")
+    return Scenario(
+        source=source,
+        description=document.get("description", ""),
+        fall_limit=math.radians(settings["fall_limit_deg"]),
+        window_start=window_start,
+        controller_id=None,
+        controller_design={},
+        components={},
+        document={**document, **settings},
+        system=system,
         **{
             key: settings[key]
             for key in ("name", "stop_time", "step", "output_interval", "seed", "algorithm")

@@ -40,6 +40,7 @@ TOP_LEVEL = (
     "algorithm",
     "fall_limit_deg",
     "metrics",
+    "system",
     *INSTANCES,
 )
 
@@ -102,12 +103,21 @@ class Scenario:
     controller_design: dict[str, Any]
     components: dict[str, Component]
     document: dict[str, Any]
+    #: The ``system`` section (a SystemSection), None for the loop exactly as defined.
+    system: Any = None
 
     @property
     def problem(self) -> str:
         """``regulation`` or ``tracking``, from the reference kind."""
+        if "reference" not in self.components:
+            return "system"
         kind = self.components["reference"].start_values.get("kind", "ramp_circle")
         return "regulation" if kind == "regulation" else "tracking"
+
+    @property
+    def default_loop(self) -> bool:
+        """Whether the scenario runs the loop of plant, camera, controller and reference."""
+        return self.system is None or self.system.loop == "default"
 
 
 # -- value checks ---------------------------------------------------------------------------

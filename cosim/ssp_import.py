@@ -1,0 +1,379 @@
+"""Run an SSP 1.0 archive (``cosim run FILE.ssp``): read its system into the master.
+
+Read from ``SystemStructure.ssd``: the components (FMUs inside the archive or beside it,
+in the order of the ``Elements``, which is the Gauss-Seidel order), the connections, the
+ParameterBindings (inline ``ParameterValues`` or ``.ssv`` files), the DefaultExperiment's
+start and stop time, and the OSP annotations that :mod:`pendulum3d.cosim.ssp` writes:
+``osp:FixedStepAlgorithm baseStepSize`` (the master step) and each component's
+``osp:StepSizeHint`` (its communication period).  What it does not support is an error
+naming the element (signal dictionaries, unit or linear transformations on connections,
+nested systems, connections to the system's own connectors, parameter mappings), never
+a silent drop.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from xml.etree import ElementTree
+
+from pendulum3d.cosim.master import (
+    ALGORITHMS,
+    Connection,
+    DeclaredFmu,
+    InstanceSpec,
+    SystemDefinitionError,
+    check_connection,
+    whole_multiple,
+)
+from pendulum3d.cosim.scenario.schema import MAX_OUTPUT_INTERVAL, Scenario, ScenarioError
+from pendulum3d.cosim.scenario.system_section import SystemSection
+from pendulum3d.cosim.ssp import OSP, SSD, SSD_FILE, SSV
+
+#: Default master step [s] when the SSD has no OSP FixedStepAlgorithm annotation.
+DEFAULT_STEP = 0.001
+_FMU_TYPES = ("application/x-fmu-sharedlibrary", None)
+#: ssv parameter type element -> Python conversion of its ``value``.
+_CONVERSIONS = {
+    "Real": float,
+    "Integer": int,
+    "Enumeration": int,
+    "Boolean": lambda text: text.strip().lower() in ("true", "1"),
+    "String": str,
+}
+
+
+@dataclass
+class SspSystem:
+    """An SSP archive read for the master.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        Name, times, step, algorithm (no loop: ``system.loop`` is ``none``).
+    instances : list of InstanceSpec
+        In the order of the SSD's Elements.
+    connections : list of Connection
+    start_time : float
+    folder : Path
+        The extracted archive (FMUs referenced from it); remove with :meth:`close`.
+    """
+
+    scenario: Scenario
+    instances: list[InstanceSpec]
+    connections: list[Connection]
+    start_time: float
+    folder: Path
+
+    def close(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def _tag(uri: str, name: str) -> str:
+    return f"{{{uri}}}{name}"
+
+
+def load_ssp(
+    path: Path | str,
+    *,
+    stop_time: float | None = None,
+    algorithm: str | None = None,
+    output_interval: float = 0.01,
+) -> SspSystem:
+    """Read ``path`` (an .ssp archive) into a system the master runs.
+
+    Parameters
+    ----------
+    path : path
+    stop_time : float, optional
+        Overrides the DefaultExperiment's stop time (``--stop-time``).
+    algorithm : {"gauss-seidel", "jacobi"}, optional
+        Default Gauss-Seidel in the order of the Elements.
+    output_interval : float
+        Recording interval [s], a multiple of the step.
+
+    Raises
+    ------
+    ScenarioError
+        On anything the archive holds that is wrong or not supported, naming the element.
+    """
+    path = Path(path)
+    source = str(path)
+    folder = Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
+    try:
+        _extract(source, path, folder)
+        ssd = folder / SSD_FILE
+        if not ssd.is_file():
+            raise ScenarioError(source, "file", source, f"an SSP archive with {SSD_FILE}")
+        system = _read(source, ssd, path.parent, folder, stop_time, algorithm, output_interval)
+        system.folder = folder
+        return system
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+
+
+def _extract(source: str, path: Path, folder: Path) -> None:
+    try:
+        archive = zipfile.ZipFile(path)
+    except FileNotFoundError:
+        raise ScenarioError(source, "file", source, "no such file") from None
+    except (OSError, zipfile.BadZipFile) as error:
+        raise ScenarioError(source, "file", source, f"an SSP (zip) archive ({error})") from None
+    with archive:
+        for name in archive.namelist():
+            pure = PurePosixPath(name)
+            if pure.is_absolute() or ".." in pure.parts:
+                raise ScenarioError(source, name, name, "archive members inside the archive")
+        archive.extractall(folder)
+
+
+def _read(source, ssd, beside, folder, stop_time, algorithm, output_interval) -> SspSystem:
+    where = SSD_FILE
+    try:
+        root = ElementTree.parse(ssd).getroot()
+    except ElementTree.ParseError as error:
+        raise ScenarioError(source, where, str(error), "well-formed XML") from None
+    if root.tag != _tag(SSD, "SystemStructureDescription"):
+        raise ScenarioError(source, where, root.tag, "ssd:SystemStructureDescription")
+    if root.get("version") not in ("1.0", None):
+        raise ScenarioError(source, f"{where}: version", root.get("version"), "SSP 1.0")
+    _refuse(source, root, where, "SignalDictionaries", "signal dictionaries")
+    system = root.find(_tag(SSD, "System"))
+    if system is None:
+        raise ScenarioError(source, where, None, "an ssd:System")
+    _refuse(source, system, where, "SignalDictionaries", "signal dictionaries")
+    name = system.get("name") or root.get("name") or Path(source).stem
+    if system.find(_tag(SSD, "Connectors")) is not None:
+        raise ScenarioError(
+            source, f"{where}: System {name!r}: ssd:Connectors", "...",
+            "not supported: the system's own connectors (run a system without outer inputs "
+            "and outputs)",
+        )  # fmt: skip
+    elements = system.find(_tag(SSD, "Elements"))
+    if elements is None or len(elements) == 0:
+        raise ScenarioError(source, f"{where}: System {name!r}", None, "ssd:Elements")
+    instances = []
+    for element in elements:
+        local = element.tag.split("}")[-1]
+        if local == "System":
+            raise ScenarioError(
+                source, f"{where}: System {element.get('name')!r}", "...",
+                "not supported: nested systems",
+            )  # fmt: skip
+        if local != "Component":
+            raise ScenarioError(source, f"{where}: ssd:{local}", "...", "ssd:Component elements")
+        instances.append(_component(source, element, ssd, beside, folder))
+    connections = _connections(source, system, where)
+    start, stop, step = _experiment(source, root, where)
+    stop = stop if stop_time is None else stop_time
+    if stop is None:
+        raise ScenarioError(
+            source, f"{where}: ssd:DefaultExperiment stopTime", None,
+            "a stop time (in the SSD or --stop-time)",
+        )  # fmt: skip
+    algorithm = algorithm or "gauss-seidel"
+    if algorithm not in ALGORITHMS:
+        raise ScenarioError(source, "--algorithm", algorithm, " or ".join(ALGORITHMS))
+    for value, what in ((stop - start, "stopTime - startTime"), (output_interval, "output")):
+        if whole_multiple(value, step) is None:
+            raise ScenarioError(source, where, value, f"{what}: a whole multiple of {step:g} s")
+    for spec in instances:
+        if spec.period is not None and whole_multiple(spec.period, step) is None:
+            raise ScenarioError(
+                source, f"{where}: Component {spec.name!r}: osp:StepSizeHint", spec.period,
+                f"a whole multiple of the step {step:g} s",
+            )  # fmt: skip
+    _check(source, instances, connections)
+    scenario = Scenario(
+        source=source,
+        name=name,
+        description=root.get("description", ""),
+        stop_time=stop - start,
+        step=step,
+        output_interval=min(output_interval, MAX_OUTPUT_INTERVAL),
+        seed=0,
+        algorithm=algorithm,
+        fall_limit=float("inf"),
+        window_start=None,
+        controller_id=None,
+        controller_design={},
+        components={},
+        document={
+            "ssp": source, "name": name, "start_time": start, "stop_time": stop, "step": step,
+            "algorithm": algorithm,
+            "instances": {s.name: {"fmu": s.path.name, "period": s.period,
+                                   "start": dict(s.start_values)} for s in instances},
+            "connections": [{"source": c.source, "target": c.target} for c in connections],
+        },
+        system=SystemSection(loop="none"),
+    )  # fmt: skip
+    return SspSystem(scenario, instances, connections, start, folder)
+
+
+def _refuse(source, parent, where, local: str, what: str) -> None:
+    if parent.find(_tag(SSD, local)) is not None:
+        raise ScenarioError(source, f"{where}: ssd:{local}", "...", f"not supported: {what}")
+
+
+def _component(source, element, ssd: Path, beside: Path, folder: Path) -> InstanceSpec:
+    name = element.get("name")
+    where = f"{SSD_FILE}: Component {name!r}"
+    if not name:
+        raise ScenarioError(source, f"{SSD_FILE}: Component", None, "a name")
+    if element.get("type") not in _FMU_TYPES:
+        raise ScenarioError(
+            source, f"{where}: type", element.get("type"), "application/x-fmu-sharedlibrary"
+        )
+    reference = element.get("source")
+    if not reference:
+        raise ScenarioError(source, f"{where}: source", None, "the FMU's path")
+    candidates = [folder / reference, beside / reference]
+    path = next((p for p in candidates if p.is_file()), None)
+    if path is None:
+        raise ScenarioError(
+            source, f"{where}: source", reference, "an FMU inside the archive or beside it"
+        )
+    start_values: dict = {}
+    bindings = element.find(_tag(SSD, "ParameterBindings"))
+    for binding in bindings if bindings is not None else ():
+        start_values.update(_binding(source, where, binding, folder, beside))
+    period = None
+    for annotation in element.iter(_tag("http://ssp-standard.org/SSP1/SystemStructureCommon",
+                                        "Annotation")):  # fmt: skip
+        hint = annotation.find(_tag(OSP, "StepSizeHint"))
+        if hint is not None:
+            period = _float(source, f"{where}: osp:StepSizeHint", hint.get("value"))
+    return InstanceSpec(name, path, start_values, period)
+
+
+def _binding(source, where, binding, folder: Path, beside: Path) -> dict:
+    if binding.find(_tag(SSD, "ParameterMapping")) is not None:
+        raise ScenarioError(
+            source, f"{where}: ssd:ParameterMapping", "...", "not supported: parameter mappings"
+        )
+    prefix = binding.get("prefix", "")
+    reference = binding.get("source")
+    if reference is not None:
+        candidates = [folder / reference, beside / reference]
+        path = next((p for p in candidates if p.is_file()), None)
+        if path is None:
+            raise ScenarioError(
+                source, f"{where}: ParameterBinding source", reference,
+                "an .ssv file inside the archive or beside it",
+            )  # fmt: skip
+        try:
+            parameter_set = ElementTree.parse(path).getroot()
+        except ElementTree.ParseError as error:
+            raise ScenarioError(source, f"{where}: {reference}", str(error), "XML") from None
+        origin = f"{where}: {reference}"
+    else:
+        values = binding.find(_tag(SSD, "ParameterValues"))
+        parameter_set = None if values is None else values.find(_tag(SSV, "ParameterSet"))
+        origin = f"{where}: ssd:ParameterValues"
+        if parameter_set is None:
+            raise ScenarioError(source, origin, None, "an ssv:ParameterSet or a source file")
+    if parameter_set.tag != _tag(SSV, "ParameterSet"):
+        raise ScenarioError(source, origin, parameter_set.tag, "an ssv:ParameterSet")
+    values = {}
+    parameters = parameter_set.find(_tag(SSV, "Parameters"))
+    for parameter in parameters if parameters is not None else ():
+        name = parameter.get("name")
+        typed = list(parameter)
+        kind = typed[0].tag.split("}")[-1] if typed else None
+        if kind not in _CONVERSIONS:
+            raise ScenarioError(
+                source, f"{origin}: Parameter {name!r}", kind,
+                f"one of ssv:{', ssv:'.join(_CONVERSIONS)} (not supported: {kind})",
+            )  # fmt: skip
+        if typed[0].get("unit") not in (None, ""):
+            pass  # the unit is the FMU's own (checked against it when set); no conversion
+        text = typed[0].get("value")
+        try:
+            values[prefix + name] = _CONVERSIONS[kind](text)
+        except (TypeError, ValueError):
+            raise ScenarioError(source, f"{origin}: Parameter {name!r}", text, kind) from None
+    return values
+
+
+def _connections(source, system, where) -> list[Connection]:
+    connections = []
+    listing = system.find(_tag(SSD, "Connections"))
+    for element in listing if listing is not None else ():
+        ends = [element.get(key) for key in
+                ("startElement", "startConnector", "endElement", "endConnector")]  # fmt: skip
+        text = f"{ends[0]}.{ends[1]} -> {ends[2]}.{ends[3]}"
+        if ends[0] is None or ends[2] is None:
+            raise ScenarioError(
+                source, f"{where}: Connection {text}", "...",
+                "not supported: connections to the system's own connectors",
+            )  # fmt: skip
+        for child in element:
+            local = child.tag.split("}")[-1]
+            if local != "Annotations":
+                raise ScenarioError(
+                    source, f"{where}: Connection {text}: ssc:{local}", "...",
+                    "not supported: unit conversions and transformations on connections",
+                )  # fmt: skip
+        connections.append(Connection(f"{ends[0]}.{ends[1]}", f"{ends[2]}.{ends[3]}"))
+    return connections
+
+
+def _experiment(source, root, where) -> tuple[float, float | None, float]:
+    experiment = root.find(_tag(SSD, "DefaultExperiment"))
+    start, stop, step = 0.0, None, DEFAULT_STEP
+    if experiment is None:
+        return start, stop, step
+    if experiment.get("startTime") is not None:
+        start = _float(source, f"{where}: DefaultExperiment startTime", experiment.get("startTime"))
+    if experiment.get("stopTime") is not None:
+        stop = _float(source, f"{where}: DefaultExperiment stopTime", experiment.get("stopTime"))
+    for algorithm in experiment.iter(_tag(OSP, "FixedStepAlgorithm")):
+        step = _float(source, f"{where}: osp:FixedStepAlgorithm baseStepSize",
+                      algorithm.get("baseStepSize"))  # fmt: skip
+    return start, stop, step
+
+
+def _float(source: str, key: str, text) -> float:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise ScenarioError(source, key, text, "a number") from None
+    if not value >= 0.0 or value == float("inf"):
+        raise ScenarioError(source, key, text, "a finite number >= 0")
+    return value
+
+
+def _check(source: str, instances: list[InstanceSpec], connections: list[Connection]) -> None:
+    """Every connection and start value against the FMUs' declarations (exit 2, not a
+    failed run)."""
+    import fmpy
+
+    from pendulum3d.cosim.fmi import UnsupportedFmuError, check_supported
+
+    described = {}
+    for spec in instances:
+        try:
+            description = fmpy.read_model_description(str(spec.path))
+            check_supported(description, spec.path)
+        except UnsupportedFmuError as error:
+            raise ScenarioError(source, f"Component {spec.name!r}", spec.path.name,
+                                str(error)) from None  # fmt: skip
+        except Exception as error:  # noqa: BLE001 - fmpy raises many kinds for a bad FMU
+            raise ScenarioError(source, f"Component {spec.name!r}", spec.path.name,
+                                f"a readable FMU ({error})") from None  # fmt: skip
+        described[spec.name] = DeclaredFmu(spec.path, description)
+        for name in spec.start_values:
+            if name not in described[spec.name].variables:
+                raise ScenarioError(
+                    source, f"Component {spec.name!r}: Parameter {name!r}", name,
+                    f"a variable of {spec.path.name}",
+                )  # fmt: skip
+    try:
+        for connection in connections:
+            check_connection(connection, described)
+    except SystemDefinitionError as error:
+        raise ScenarioError(source, "ssd:Connections", "...", str(error)) from None
