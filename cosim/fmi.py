@@ -4,9 +4,9 @@ fmpy loads the binary, reads the model description and instantiates; the hot pat
 calls the raw ctypes functions of the binary (``fmi2DoStep``, ``fmi2GetReal``,
 ``fmi2SetReal``; ``fmi3GetFloat64``, ...) with value-reference and value arrays prepared
 once, and checks the returned status itself.  fmpy's convenience wrappers build new ctypes
-arrays on every call.  :func:`open_fmu` opens either version: :class:`FmuInstance` (FMI 2.0)
-and :class:`Fmu3Instance` (FMI 3.0) offer the master the same calls (:meth:`reader`,
-:meth:`stepper`) over typed variables (:data:`KINDS`).
+arrays on every call.  :class:`FmuInstance` (FMI 2.0) and :class:`Fmu3Instance` (FMI 3.0)
+offer the master the same calls (``reader``, ``stepper``) over typed variables
+(:data:`KINDS`); :func:`check_supported` says whether the master can run an FMU.
 """
 
 from __future__ import annotations
@@ -506,19 +506,6 @@ def check_supported(description: ModelDescription, path: Path) -> None:
                 f"{path.name}: {variable.causality} {variable.name!r} of type "
                 f"{variable.type} (supported: {', '.join(sorted(set(KINDS)))}"
             )
-
-
-def open_fmu(
-    path: Path | str,
-    instance_name: str,
-    log: Callable[[LogMessage], None] | None = None,
-    model_description: ModelDescription | None = None,
-) -> FmuInstance | Fmu3Instance:
-    """Instantiate the co-simulation FMU at ``path``, FMI 2.0 or 3.0 (UnsupportedFmuError else)."""
-    description = model_description or fmpy.read_model_description(Path(path))
-    check_supported(description, Path(path))
-    instance_class = Fmu3Instance if description.fmiVersion == "3.0" else FmuInstance
-    return instance_class(path, instance_name, log=log, model_description=description)
 
 
 def exit_skipping_teardown(code: int) -> NoReturn:

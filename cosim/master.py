@@ -37,17 +37,19 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import fmpy
 import numpy as np
 
 from pendulum3d.cosim.fmi import (
     FMI2_WARNING,
     KINDS,
+    Fmu3Instance,
     FmuError,
     FmuInstance,
     LogMessage,
     RealArray,
     ReferenceArray,
-    open_fmu,
+    check_supported,
     real_array,
     reference_array,
 )
@@ -490,7 +492,7 @@ class Master:
         instances: list[_Instance] = []
         try:
             for spec in self.specs:
-                fmu = open_fmu(spec.path, spec.name, log=self._on_log)
+                fmu = self._open(spec)
                 every = 1 if spec.period is None else _multiple(spec.period, self.step, spec.name)
                 instances.append(_Instance(spec, fmu, every))
             self._connect({instance.name: instance for instance in instances})
@@ -505,6 +507,13 @@ class Master:
                 instance.fmu.close()
 
     # -- preparation ---------------------------------------------------------------------------
+    def _open(self, spec: InstanceSpec):
+        """Instantiate ``spec``'s FMU, FMI 2.0 or 3.0 (UnsupportedFmuError otherwise)."""
+        description = fmpy.read_model_description(str(spec.path))
+        check_supported(description, Path(spec.path))
+        instance_class = Fmu3Instance if description.fmiVersion == "3.0" else FmuInstance
+        return instance_class(spec.path, spec.name, self._on_log, description)
+
     def _on_log(self, message: LogMessage) -> None:
         if message.status >= FMI2_WARNING:
             self._kept_log.append(message)

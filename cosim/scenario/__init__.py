@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from pendulum3d.controllers.common import flatten_parameters
 from pendulum3d.controllers.registry import CONTROLLERS
 from pendulum3d.cosim.build import build_all
 from pendulum3d.cosim.fmu_archive import (
@@ -145,6 +146,11 @@ def load_scenario(
                     f"an FMU with the designed parameters ({missing[0]} is missing)",
                 )  # fmt: skip
             values = {**designed, **values}  # parameters given explicitly win
+        elif instance == "controller" and foreign[instance] is not None:
+            # an FMU from elsewhere gets the default design's gains it declares (ours have
+            # them baked in as their parameters' start values)
+            default = flatten_parameters(info.design())
+            values = {**{k: v for k, v in default.items() if k in table}, **values}
         if "seed" in table and "seed" not in values:
             values["seed"] = (
                 float(settings["seed"]) if table["seed"].kind == "Real" else settings["seed"]

@@ -33,11 +33,13 @@ void model_initialize(Model *m) {
 
 void model_outputs(Model *m) { (void)m; }
 
+/* out = a @ b as NumPy computes it on x86-64 (OpenBLAS's kernels): each element a fused
+ * multiply-add chain over k ascending, so the transition rows are the same doubles. */
 static void matmul(int n, int p, int q, const double *a, const double *b, double *out) {
     for (int i = 0; i < n; i++)
         for (int j = 0; j < q; j++) {
             double sum = 0.0;
-            for (int k = 0; k < p; k++) sum += a[i * p + k] * b[k * q + j];
+            for (int k = 0; k < p; k++) sum = fma(a[i * p + k], b[k * q + j], sum);
             out[i * q + j] = sum;
         }
 }
