@@ -6,7 +6,7 @@ import math
 import sys
 import time as wall_clock
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,10 @@ class RunResult:
         Where the files were written.
     profile : dict or None
         Seconds inside each instance's FMI calls and in the master (``profile=True``).
+    log : list of LogMessage
+        The FMUs' warnings and errors and the master's reports.
+    fmus : dict
+        Instance -> the FMU that ran it, ``ModelIdentifier (file)``.
     """
 
     scenario: Scenario
@@ -45,6 +49,7 @@ class RunResult:
     out_dir: Path | None
     profile: dict | None
     log: list
+    fmus: dict = field(default_factory=dict)
 
 
 def run_scenario(
@@ -119,7 +124,7 @@ def run_scenario(
     metrics = run_metrics(
         scenario, columns, result.stop, result.steps, result.wall_time_s, result.profile
     )
-    metrics["fmus"] = fmu_labels(instances)
+
     destination = None
     if write:
         destination = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
@@ -134,8 +139,9 @@ def run_scenario(
 
         write_run(destination, columns, metrics, scenario.document, plotter)
     return RunResult(
-        scenario, columns, metrics, result.stop, destination, result.profile, result.log
-    )
+        scenario, columns, metrics, result.stop, destination, result.profile, result.log,
+        fmu_labels(instances),
+    )  # fmt: skip
 
 
 def our_fmus(scenario: Scenario, fmu_dir: Path | str | None = None) -> dict[str, Path]:
@@ -210,8 +216,9 @@ def run_system(
 
         write_run(destination, result.columns, metrics, scenario.document)
     return RunResult(
-        scenario, result.columns, metrics, stop, destination, result.profile, result.log
-    )
+        scenario, result.columns, metrics, stop, destination, result.profile, result.log,
+        metrics["fmus"],
+    )  # fmt: skip
 
 
 def run_metrics(

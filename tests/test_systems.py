@@ -218,3 +218,73 @@ def test_fmi3_discard_is_credited_to_its_instance(c_fmus):
     result = Master(specs, [], H).run(0.01)
     assert result.stop.message.startswith("broken: fmi3DoStep returned fmi3Discard at t = 0 s")
     assert [m.instance for m in result.log if m.category != "cosim"] == ["broken"]
+
+
+def test_fmi3_arrays_are_refused_naming_the_variable(c_fmus, tmp_path):
+    """An FMI 3.0 FMU with an array output: a clear error, not a wrong run."""
+    import zipfile
+
+    from pendulum3d.cosim.fmi import UnsupportedFmuError
+
+    source, target = c_fmus["CGain3"], tmp_path / "ArrayGain3.fmu"
+    with zipfile.ZipFile(source) as old, zipfile.ZipFile(target, "w") as new:
+        for item in old.infolist():
+            data = old.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(
+                    b'<Float64 name="y" valueReference="1" causality="output" />',
+                    b'<Float64 name="y" valueReference="1" causality="output">'
+                    b'<Dimension start="2" /></Float64>',
+                )
+                assert b"Dimension" in data
+            new.writestr(item, data)
+    with pytest.raises(UnsupportedFmuError, match=r"ArrayGain3.fmu: output 'y' is an array"):
+        Master([InstanceSpec("gain", target)], [], H).run(0.01)
+
+
+def test_scenario_with_loop_none_runs_only_its_system(c_fmus, tmp_path):
+    from pendulum3d.cosim.run import run_scenario
+    from pendulum3d.cosim.scenario import ScenarioError, load_scenario
+
+    document = {
+        "name": "chain",
+        "stop_time": 0.5,
+        "output_interval": H,
+        "algorithm": "jacobi",
+        "system": {
+            "loop": "none",
+            "instances": {
+                "source": {"fmu": str(c_fmus["CSine3"]),
+                           "start": {"amplitude": AMPLITUDE, "omega": OMEGA}},
+                "gain": {"fmu": str(c_fmus["CGain"]), "start": {"k": GAIN, "n_gain": 2}},
+                "integral": {"fmu": str(c_fmus["CIntegrator3"]), "start": {"y0": 0.25}},
+            },
+            "connections": [
+                {"source": "source.y", "target": "gain.u"},
+                {"source": "gain.y", "target": "integral.u"},
+                {"source": "source.count", "target": "gain.n_in"},
+                {"source": "source.odd", "target": "gain.b_in"},
+            ],
+        },
+    }  # fmt: skip
+    result = run_scenario(document, out_dir=tmp_path / "out")
+    assert result.stop is None and result.metrics["controller"] is None
+    assert result.fmus["gain"] == "CGain (CGain.fmu)"
+    n = np.arange(len(result.columns["time"]))
+    terms = np.maximum(n - 1, 0)
+    sums = np.where(terms > 0, _sum_of_sines(0.0, OMEGA * H, np.maximum(terms, 1)), 0.0)
+    np.testing.assert_allclose(
+        result.columns["integral.y"], 0.25 + H * GAIN * AMPLITUDE * sums, rtol=0, atol=1e-9
+    )
+    assert (tmp_path / "out" / "results.csv").is_file()
+    document["plant"] = {"alpha_deg": 1.0}
+    with pytest.raises(ScenarioError, match=r"plant: '...' is not allowed: no section"):
+        load_scenario(document)
+    del document["plant"]
+    document["system"]["connections"].append({"source": "source.y", "target": "gain.u"})
+    with pytest.raises(ScenarioError, match=r"system: .*input gain.u is fed by two connections"):
+        load_scenario(document)
+    document["system"]["connections"][0] = {"source": "source.count", "target": "gain.u"}
+    document["system"]["connections"].pop()
+    with pytest.raises(ScenarioError, match=r"system: .*source.count -> gain.u: types differ"):
+        load_scenario(document)

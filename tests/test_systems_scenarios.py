@@ -54,8 +54,8 @@ def test_c_controller_balances_the_pendulum_like_the_python_one(c_fmus, fmu_dir)
     document["controller"] = {"name": "state_feedback", "fmu": str(c_fmus["CStateFeedback"])}
     c = run_scenario(document, write=False)
     assert python.stop is None and c.stop is None
-    assert c.metrics["fmus"]["controller"] == "CStateFeedback (CStateFeedback.fmu)"
-    assert python.metrics["fmus"]["controller"] == "StateFeedback (StateFeedback.fmu)"
+    assert c.fmus["controller"] == "CStateFeedback (CStateFeedback.fmu)"
+    assert python.fmus["controller"] == "StateFeedback (StateFeedback.fmu)"
     for column in (*PLANT, "controller.V_x", "controller.V_y"):
         np.testing.assert_allclose(c.columns[column], python.columns[column], rtol=0, atol=1e-9)
     assert max(abs(python.columns["plant.psi"][-100:])) < math.radians(0.1)  # balanced

@@ -129,7 +129,7 @@ def _print_summary(result) -> None:
         f"{m['simulated_time_s']:.3f} s simulated in {m['wall_time_s']:.2f} s "
         f"({m['realtime_factor']:.1f}x real time)"
     )
-    labels = m.get("fmus", {})
+    labels = result.fmus
     if m["controller"] is not None and "controller" in labels:
         print(f"  controller FMU: {labels['controller']}")
     elif m["controller"] is None:

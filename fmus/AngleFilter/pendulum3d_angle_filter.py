@@ -21,12 +21,12 @@ class AngleFilter(ModelSlave):
         Variable("psi", "output", 0.0, "rad", "filtered angle psi"),
         Variable("vartheta", "output", 0.0, "rad", "filtered angle vartheta"),
         _parameter("T", "s", "time constant of the low-pass", minimum=1e-6, maximum=10.0),
+        Variable("psi_0", "parameter", 0.0, "rad", "filtered psi at the start"),
+        Variable("vartheta_0", "parameter", 0.0, "rad", "filtered vartheta at the start"),
     )
 
     def exit_initialization_mode(self):
-        self.filter = AngleLowPass(
-            LowPassParameters(self.T), self.psi_measured, self.vartheta_measured
-        )
+        self.filter = AngleLowPass(LowPassParameters(self.T), self.psi_0, self.vartheta_0)
         self.psi, self.vartheta = self.filter.psi, self.filter.vartheta
         self._step = self.filter.step
 
