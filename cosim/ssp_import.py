@@ -289,8 +289,6 @@ def _binding(source, where, binding, folder: Path, beside: Path) -> dict:
                 source, f"{origin}: Parameter {name!r}", kind,
                 f"one of ssv:{', ssv:'.join(_CONVERSIONS)} (not supported: {kind})",
             )  # fmt: skip
-        if typed[0].get("unit") not in (None, ""):
-            pass  # the unit is the FMU's own (checked against it when set); no conversion
         text = typed[0].get("value")
         try:
             values[prefix + name] = _CONVERSIONS[kind](text)

@@ -161,9 +161,6 @@ def _component(source: str, key: str, entry: Any, step: float, built: dict) -> C
     start = section_values(
         source, f"{key}.start", mapping(source, f"{key}.start", entry.get("start") or {}), table
     )
-    for name, value in start.items():
-        if table[name].kind == "Integer" and isinstance(value, float):
-            start[name] = int(value)
     return Component(description.coSimulation.modelIdentifier, foreign, start, period)
 
 

@@ -25,7 +25,14 @@ HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
 #: FMI 2.0 type -> FMI 3.0 type of the same variable.
 FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 #: Units the models declare, with their SI base-unit exponents.
-UNITS = {"rad": {"rad": "1"}, "m": {"m": "1"}, "V": {"kg": "1", "m": "2", "s": "-3", "A": "-1"}}
+UNITS = {
+    "rad": {"rad": "1"}, "m": {"m": "1"}, "s": {"s": "1"}, "rad/s": {"rad": "1", "s": "-1"},
+    "V": {"kg": "1", "m": "2", "s": "-3", "A": "-1"},
+}  # fmt: skip
+#: Value reference of FMI 3.0's independent variable ``time`` (never read or written).
+N_TIME = 63
+#: Binary folder and glue per FMI version.
+PLATFORMS = {"2.0": ("linux64", "fmi2"), "3.0": ("x86_64-linux", "fmi3")}
 
 
 @dataclass(frozen=True)
@@ -113,7 +120,6 @@ MODELS = {
         versions=("2.0",),
     ),
 }
-UNITS.update({"s": {"s": "1"}, "rad/s": {"rad": "1", "s": "-1"}})
 
 
 def model_identifier(name: str, version: str) -> str:
@@ -193,12 +199,6 @@ def model_description(name: str, model: CModel, version: str) -> bytes:
                 SubElement(structure, group, valueReference=str(variable.reference),
                            dependencies=dependencies)  # fmt: skip
     return tostring(root, encoding="UTF-8", xml_declaration=True)
-
-
-#: Value reference of FMI 3.0's independent variable ``time`` (never read or written).
-N_TIME = 63
-#: Binary folder and glue per FMI version.
-PLATFORMS = {"2.0": ("linux64", "fmi2"), "3.0": ("x86_64-linux", "fmi3")}
 
 
 def build_fmu(name: str, version: str, out_dir: Path, compiler: str = "cc") -> Path:
