@@ -200,9 +200,10 @@ class _Instance:
     read_unconnected : callable or None
         ``read_unconnected(t)``: the fast instance's other outputs, for recording.
     copy_inputs : callable
-        ``copy_inputs()``: fill ``in_values`` from the sources' ``out_values``.
+        ``copy_inputs()``: fill the input arrays from the sources' output arrays.
     set_and_step : callable
-        ``set_and_step(t)``: ``fmi2SetReal`` of the inputs and ``fmi2DoStep(t, period)``.
+        ``set_and_step(t)``: set the inputs (``fmi2SetReal``, ...; ``fmi3SetFloat64``, ...)
+        and ``doStep(t, period)``.
     """
 
     __slots__ = (
