@@ -29,7 +29,7 @@ from xml.etree.ElementTree import Element, SubElement, register_namespace, tostr
 
 import fmpy
 
-from pendulum3d.cosim.fmi import NANOSECONDS
+from pendulum3d.cosim.fmi import KINDS, NANOSECONDS
 from pendulum3d.cosim.run import our_fmus
 from pendulum3d.cosim.scenario import Scenario, load_scenario
 from pendulum3d.cosim.system import assemble
@@ -112,8 +112,9 @@ def system_structure(scenario: Scenario, fmu_paths: dict[str, Path]) -> tuple[by
                 _tag("ssd", "Connector"),
                 {"name": variable.name, "kind": variable.causality},
             )
-            typed = SubElement(connector, _tag("ssc", variable.type))
-            if variable.type == "Real" and variable.unit:
+            ssp_type = ssp_type_of(variable)
+            typed = SubElement(connector, _tag("ssc", ssp_type))
+            if ssp_type == "Real" and variable.unit:
                 typed.set("unit", variable.unit)
                 units.add(variable.unit)
         if spec.start_values:
@@ -176,16 +177,27 @@ def _osp_annotation(parent: Element, prefix: str) -> Element:
     )
 
 
+def ssp_type_of(variable) -> str:
+    """SSP 1.0's type of an FMI 2.0 or 3.0 variable: Real, Integer, Boolean or String."""
+    kind = KINDS.get(variable.type, variable.type)
+    if kind in ("Float64", "Float32"):
+        return "Real"
+    if kind in ("Boolean", "String"):
+        return kind
+    return "Integer"  # Integer, Enumeration, the FMI 3.0 integer types
+
+
 def _parameter(parameters: Element, variable, value) -> None:
     parameter = SubElement(parameters, _tag("ssv", "Parameter"), {"name": variable.name})
-    if variable.type == "Real":
+    kind = ssp_type_of(variable)
+    if kind == "Real":
         attributes = {"value": _number(value)}
         if variable.unit:
             attributes["unit"] = variable.unit
         SubElement(parameter, _tag("ssv", "Real"), attributes)
-    elif variable.type in ("Integer", "Enumeration"):
+    elif kind == "Integer":
         SubElement(parameter, _tag("ssv", "Integer"), {"value": str(int(value))})
-    elif variable.type == "Boolean":
+    elif kind == "Boolean":
         SubElement(parameter, _tag("ssv", "Boolean"), {"value": "true" if value else "false"})
     else:
         SubElement(parameter, _tag("ssv", "String"), {"value": str(value)})

@@ -288,3 +288,38 @@ def test_scenario_with_loop_none_runs_only_its_system(c_fmus, tmp_path):
     document["system"]["connections"].pop()
     with pytest.raises(ScenarioError, match=r"system: .*source.count -> gain.u: types differ"):
         load_scenario(document)
+
+
+def test_mixed_fmi2_fmi3_system_exports_to_a_valid_ssp_that_runs_the_same(c_fmus, tmp_path):
+    from fmpy.ssp.ssd import read_ssd
+
+    from pendulum3d.cosim.run import run_scenario, run_system
+    from pendulum3d.cosim.ssp import export_ssp
+    from pendulum3d.cosim.ssp_import import load_ssp
+
+    specs, connections = _chain(c_fmus, "CSine", "CGain3", "CIntegrator")
+    document = {
+        "name": "chain",
+        "stop_time": 0.2,
+        "system": {
+            "loop": "none",
+            "instances": {s.name: {"fmu": str(s.path), "start": s.start_values} for s in specs},
+            "connections": [{"source": c.source, "target": c.target} for c in connections],
+        },
+    }
+    path = export_ssp(document, tmp_path / "chain.ssp")
+    assert [e.name for e in read_ssd(str(path), validate=True).system.elements] == [
+        "source", "gain", "integral"
+    ]  # fmt: skip
+    system = load_ssp(path)
+    try:
+        assert system.instances[1].start_values == {"k": GAIN, "n_gain": 2}
+        ssp = run_system(
+            system.scenario, instances=system.instances, connections=system.connections,
+            write=False,
+        )  # fmt: skip
+    finally:
+        system.close()
+    yaml = run_scenario(document, write=False)
+    for name, values in yaml.columns.items():
+        np.testing.assert_array_equal(ssp.columns[name], values, err_msg=name)
