@@ -15,6 +15,7 @@ from pathlib import Path
 from pendulum3d.controllers.common import flatten_parameters
 from pendulum3d.controllers.registry import CONTROLLERS
 from pendulum3d.cosim.build import build_all
+from pendulum3d.cosim.fmi import KINDS, UnsupportedFmuError, check_supported
 from pendulum3d.cosim.fmu_archive import (
     FmuArchiveError,
     Parameter,
@@ -46,7 +47,7 @@ from pendulum3d.cosim.scenario.schema import (
     section_values,
     unknown_key,
 )
-from pendulum3d.cosim.scenario.system_section import read_system
+from pendulum3d.cosim.scenario.system_section import as_fmi2_kinds, read_system
 from pendulum3d.cosim.system import (
     DEFAULT_FALL_LIMIT_DEG,
     DEFAULT_FMUS,
@@ -326,18 +327,19 @@ def fmu_parameters(
     """
     try:
         description = read_description(path)
-    except FmuArchiveError as error:
+        check_supported(description, path)
+    except (FmuArchiveError, UnsupportedFmuError) as error:
         raise ScenarioError(source, key, str(path), str(error)) from None
-    declared = {v.name: (v.causality, v.type) for v in description.modelVariables}
+    declared = {v.name: (v.causality, KINDS.get(v.type)) for v in description.modelVariables}
     needed = interface_of(instance)
     for variable, causality in needed.items():
-        if declared.get(variable) != (causality, "Real"):
+        if declared.get(variable) != (causality, "Float64"):  # FMI 2.0 Real, FMI 3.0 Float64
             raise ScenarioError(
                 source, key, str(path),
                 f"an FMU with a Real {causality} {variable!r} (the {instance} interface: "
                 f"{', '.join(sorted(needed))})",
             )  # fmt: skip
-    return description.coSimulation.modelIdentifier, parameter_table(description)
+    return description.coSimulation.modelIdentifier, as_fmi2_kinds(parameter_table(description))
 
 
 def _section(source: str, instance: str, section: dict, table: dict[str, Parameter]) -> dict:

@@ -173,19 +173,21 @@ def start_table(description) -> dict[str, Parameter]:
             table[variable.name] = Parameter(
                 variable.name, variable.type, variable.unit or "", None, None, (), variable.start
             )
+    return as_fmi2_kinds(table)
+
+
+def as_fmi2_kinds(table: dict[str, Parameter]) -> dict[str, Parameter]:
+    """``table`` with FMI 3.0 types as the kinds the schema checks: Float64 and Float32 as
+    Real, the integer types as Integer."""
+    converted = {}
     for name, parameter in table.items():
-        if parameter.kind in _WHOLE:
-            table[name] = _with_kind(parameter, "Integer")
-        elif parameter.kind in _FLOAT:
-            table[name] = _with_kind(parameter, "Real")
-    return table
-
-
-def _with_kind(parameter: Parameter, kind: str) -> Parameter:
-    return Parameter(
-        parameter.name, kind, parameter.unit, parameter.minimum, parameter.maximum,
-        parameter.choices, parameter.default,
-    )  # fmt: skip
+        kind = parameter.kind
+        kind = "Integer" if kind in _WHOLE else "Real" if kind in _FLOAT else kind
+        converted[name] = Parameter(
+            parameter.name, kind, parameter.unit, parameter.minimum, parameter.maximum,
+            parameter.choices, parameter.default,
+        )  # fmt: skip
+    return converted
 
 
 def _connections(source: str, key: str, value: Any) -> list[Connection]:
