@@ -107,7 +107,8 @@ def load_scenario(
             raise unknown_key(source, str(key), str(key), TOP_LEVEL)
     document = apply_overrides(document, source, controller, stop_time, algorithm)
     settings = _settings(source, document, stem)
-    if "system" in document and (document["system"] or {}).get("loop") == "none":
+    section = document.get("system")
+    if isinstance(section, dict) and section.get("loop") == "none":
         return _generic_system(source, document, settings, controller, fmu_dir)
 
     sections = {
@@ -198,7 +199,7 @@ def _our_system_fmus(document: dict) -> set[str]:
     instances = section.get("instances") if isinstance(section, dict) else None
     if not isinstance(instances, dict):
         return set()
-    names = {entry.get("fmu") for entry in instances.values() if isinstance(entry, dict)}
+    names = [entry.get("fmu") for entry in instances.values() if isinstance(entry, dict)]
     return {name for name in names if isinstance(name, str) and name in FMUS}
 
 

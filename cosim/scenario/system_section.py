@@ -153,6 +153,8 @@ def _component(source: str, key: str, entry: Any, step: float, built: dict) -> C
         check_supported(description, path)
     except (FmuArchiveError, UnsupportedFmuError) as error:
         raise ScenarioError(source, f"{key}.fmu", fmu, str(error)) from None
+    except (OSError, ValueError) as error:  # a path the file system refuses (a NUL byte)
+        raise ScenarioError(source, f"{key}.fmu", fmu, f"a readable FMU file ({error})") from None
     period = None
     if entry.get("period") is not None:
         period = number(source, f"{key}.period", entry["period"], positive=True)
