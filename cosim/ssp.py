@@ -1,9 +1,10 @@
 """A scenario's system as an SSP 1.0 archive (``cosim export SCENARIO --ssp FILE``).
 
 The archive holds ``SystemStructure.ssd`` and the FMUs under ``resources/``.  The SSD
-describes the same system :func:`pendulum3d.cosim.run.run_scenario` simulates: the four
-instances of :data:`pendulum3d.cosim.system.ORDER` with the connections of
-:data:`pendulum3d.cosim.system.CONNECTIONS`, and as
+describes the same system :func:`pendulum3d.cosim.run.run_scenario` simulates: the
+instances and connections of :func:`pendulum3d.cosim.system.assemble` (the four of
+:data:`pendulum3d.cosim.system.ORDER` with :data:`pendulum3d.cosim.system.CONNECTIONS`,
+and whatever a ``system`` section adds) in Gauss-Seidel order, and as
 ParameterBindings (inline ParameterValues) every start value the scenario sets, seed and
 designed gains included.  The default experiment carries start and stop time and, in the
 OSP annotation that OSP libcosim reads, the fixed master step; the camera's period is its
@@ -28,10 +29,10 @@ from xml.etree.ElementTree import Element, SubElement, register_namespace, tostr
 
 import fmpy
 
-from pendulum3d.cosim.fmi import NANOSECONDS
+from pendulum3d.cosim.fmi import KINDS, NANOSECONDS
 from pendulum3d.cosim.run import our_fmus
 from pendulum3d.cosim.scenario import Scenario, load_scenario
-from pendulum3d.cosim.system import CONNECTIONS, instances_in_order
+from pendulum3d.cosim.system import assemble
 from pendulum3d.fmus.glue import UNITS
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -73,9 +74,9 @@ def system_structure(scenario: Scenario, fmu_paths: dict[str, Path]) -> tuple[by
     resources : dict
         Archive name (``resources/<file>.fmu``) -> FMU path on disk.
     """
-    instances = instances_in_order(scenario.components, fmu_paths)
+    instances, connections = assemble(scenario.components, fmu_paths, scenario.system)
     used: dict[str, set[str]] = {spec.name: set() for spec in instances}
-    for connection in CONNECTIONS:
+    for connection in connections:
         source, source_variable, target, target_variable = connection.split()
         used[source].add(source_variable)
         used[target].add(target_variable)
@@ -111,8 +112,9 @@ def system_structure(scenario: Scenario, fmu_paths: dict[str, Path]) -> tuple[by
                 _tag("ssd", "Connector"),
                 {"name": variable.name, "kind": variable.causality},
             )
-            typed = SubElement(connector, _tag("ssc", variable.type))
-            if variable.type == "Real" and variable.unit:
+            ssp_type = ssp_type_of(variable)
+            typed = SubElement(connector, _tag("ssc", ssp_type))
+            if ssp_type == "Real" and variable.unit:
                 typed.set("unit", variable.unit)
                 units.add(variable.unit)
         if spec.start_values:
@@ -131,11 +133,11 @@ def system_structure(scenario: Scenario, fmu_paths: dict[str, Path]) -> tuple[by
             annotation = _osp_annotation(component, "ssd")
             SubElement(annotation, _tag("osp", "StepSizeHint"), {"value": _number(spec.period)})
 
-    connections = SubElement(system, _tag("ssd", "Connections"))
-    for connection in CONNECTIONS:
+    listing = SubElement(system, _tag("ssd", "Connections"))
+    for connection in connections:
         source, source_variable, target, target_variable = connection.split()
         SubElement(
-            connections,
+            listing,
             _tag("ssd", "Connection"),
             {
                 "startElement": source,
@@ -175,16 +177,27 @@ def _osp_annotation(parent: Element, prefix: str) -> Element:
     )
 
 
+def ssp_type_of(variable) -> str:
+    """SSP 1.0's type of an FMI 2.0 or 3.0 variable: Real, Integer, Boolean or String."""
+    kind = KINDS.get(variable.type, variable.type)
+    if kind in ("Float64", "Float32"):
+        return "Real"
+    if kind in ("Boolean", "String"):
+        return kind
+    return "Integer"  # Integer, Enumeration, the FMI 3.0 integer types
+
+
 def _parameter(parameters: Element, variable, value) -> None:
     parameter = SubElement(parameters, _tag("ssv", "Parameter"), {"name": variable.name})
-    if variable.type == "Real":
+    kind = ssp_type_of(variable)
+    if kind == "Real":
         attributes = {"value": _number(value)}
         if variable.unit:
             attributes["unit"] = variable.unit
         SubElement(parameter, _tag("ssv", "Real"), attributes)
-    elif variable.type in ("Integer", "Enumeration"):
+    elif kind == "Integer":
         SubElement(parameter, _tag("ssv", "Integer"), {"value": str(int(value))})
-    elif variable.type == "Boolean":
+    elif kind == "Boolean":
         SubElement(parameter, _tag("ssv", "Boolean"), {"value": "true" if value else "false"})
     else:
         SubElement(parameter, _tag("ssv", "String"), {"value": str(value)})
