@@ -13,8 +13,9 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NoReturn
 
@@ -37,10 +38,13 @@ FMI2_WARNING = 1
 #: Nanoseconds per second: the clock of integer-time importers (OSP libcosim).
 NANOSECONDS = 1_000_000_000
 
-#: fmi2DoStep(component, communication point, step size, noSetFMUStatePriorToCurrentPoint)
-_DO_STEP = ctypes.PYFUNCTYPE(
-    ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int
-)
+#: fmi2DoStep(component, communication point, step size, noSetFMUStatePriorToCurrentPoint),
+#: called holding the GIL (pythonfmu binaries) or releasing it (every other binary).
+_DO_STEP_ARGUMENTS = (ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+_DO_STEP_HOLDING_GIL = ctypes.PYFUNCTYPE(*_DO_STEP_ARGUMENTS)
+_DO_STEP = ctypes.CFUNCTYPE(*_DO_STEP_ARGUMENTS)
+#: How pythonfmu names itself in a model description's generationTool.
+PYTHONFMU_TOOL = "PythonFMU"
 
 RealArray = ctypes.c_double
 ReferenceArray = ctypes.c_uint
@@ -51,9 +55,8 @@ class FmuError(RuntimeError):
 
     def __init__(self, instance: str, call: str, status: int, time: float | None = None):
         self.instance, self.call, self.status, self.time = instance, call, status, time
-        name = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
         at = "" if time is None else f" at t = {time:.6g} s"
-        super().__init__(f"{instance}: {call} returned fmi2{name}{at}")
+        super().__init__(f"{instance}: {call} returned fmi2{status_name(status)}{at}")
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,56 @@ class LogMessage:
     status: int
     category: str
     text: str
+
+    def line(self) -> str:
+        """The message as one line of ``fmu.log``: ``instance [status] category: text``."""
+        text = " ".join(self.text.split())
+        category = f" {self.category}" if self.category else ""
+        return f"{self.instance} [{status_name(self.status)}]{category}: {text}"
+
+
+def status_name(status: int) -> str:
+    """``OK``, ``Warning``, ... for an fmi2Status."""
+    return STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+
+
+@dataclass
+class LogSummary:
+    """What the FMUs logged, in bounded memory: counts, first and last message per
+    instance and status, and the last message of status warning or worse per instance.
+
+    Thread-safe: the watchdog of a stuck run reads it while an FMU may still log.
+    """
+
+    counts: dict[tuple[str, int], int] = field(default_factory=dict)
+    first: dict[tuple[str, int], LogMessage] = field(default_factory=dict)
+    last: dict[tuple[str, int], LogMessage] = field(default_factory=dict)
+    last_problem: dict[str, LogMessage] = field(default_factory=dict)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def add(self, message: LogMessage) -> None:
+        key = (message.instance, message.status)
+        with self._lock:
+            self.counts[key] = self.counts.get(key, 0) + 1
+            self.first.setdefault(key, message)
+            self.last[key] = message
+            if message.status >= FMI2_WARNING:
+                self.last_problem[message.instance] = message
+
+    def lines(self, minimum_status: int = 1) -> list[str]:
+        """At most three lines per instance and status of at least ``minimum_status``
+        (default: warnings and worse): the count, the first and the last message."""
+        with self._lock:
+            keys = sorted(k for k in self.counts if k[1] >= minimum_status)
+            out = []
+            for key in keys:
+                count, first, last = self.counts[key], self.first[key], self.last[key]
+                plural = "s" * (count != 1)
+                out.append(f"{key[0]}: {count} message{plural} of status {status_name(key[1])}")
+                out.append(f"  first: {first.line()}")
+                if count > 1:
+                    out.append(f"  last:  {last.line()}")
+            return out
 
 
 class FmuInstance:
@@ -113,24 +166,33 @@ class FmuInstance:
         )
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self.component = self.fmu.component
-        # The hot-path functions, through a PyDLL handle of the same library: the GIL stays
-        # held, so a pythonfmu binary's PyGILState_Ensure costs nothing instead of handing
-        # the GIL over and back (2.4 us less per macro step, docs/performance.md).  The
-        # caller passes ready ctypes arguments (component_pointer, a c_size_t count, the
-        # arrays) to get/set, which therefore need no argtypes; doStep converts its doubles.
-        library = ctypes.PyDLL(self.fmu.dll._name)
+        # The hot-path functions, through a PyDLL handle of the same library for a
+        # pythonfmu binary: the GIL stays held, so its PyGILState_Ensure costs nothing
+        # instead of handing the GIL over and back (2.4 us less per macro step,
+        # docs/performance.md).  Any other binary is called through a CDLL handle, which
+        # releases the GIL: a native FMU that never returns leaves the watchdog thread
+        # of the master free to act.  The caller passes ready ctypes arguments
+        # (component_pointer, a c_size_t count, the arrays) to get/set, which therefore
+        # need no argtypes; doStep converts its doubles.
+        tool = self.model_description.generationTool or ""
+        self.holds_gil = tool.startswith(PYTHONFMU_TOOL)
+        library = (ctypes.PyDLL if self.holds_gil else ctypes.CDLL)(self.fmu.dll._name)
         self.component_pointer = ctypes.c_void_p(self.component)
         self.get_real_function = library.fmi2GetReal
         self.set_real_function = library.fmi2SetReal
         for function in (self.get_real_function, self.set_real_function):
             function.argtypes, function.restype = None, ctypes.c_int
-        self.do_step_function = _DO_STEP(("fmi2DoStep", library))
+        prototype = _DO_STEP_HOLDING_GIL if self.holds_gil else _DO_STEP
+        self.do_step_function = prototype(("fmi2DoStep", library))
 
     def _on_log(self, environment, instance_name, status, category, message):
+        # The instance name the FMU passes, not self.name: fmpy's logger proxy (which
+        # formats the variadic arguments) forwards every instance's messages to the
+        # logger registered last.
         if self._log is not None:
             self._log(
                 LogMessage(
-                    self.name,
+                    instance_name.decode(errors="replace") if instance_name else self.name,
                     int(status),
                     (category or b"").decode(errors="replace"),
                     (message or b"").decode(errors="replace"),
@@ -197,6 +259,11 @@ class FmuInstance:
             self.fmu.fmi2FreeInstance(self.component)
         except Exception:  # noqa: BLE001
             pass
+        self.remove_files()
+
+    def remove_files(self) -> None:
+        """Remove the extracted files (also of an instance stuck in a call: the loaded
+        binary stays mapped)."""
         shutil.rmtree(self._unzip_dir, ignore_errors=True)
 
 

@@ -25,11 +25,17 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
+import select
 import signal
+import socket
+import sys
+import threading
 import time as wall_clock
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -38,13 +44,23 @@ from pendulum3d.cosim.fmi import (
     FmuError,
     FmuInstance,
     LogMessage,
+    LogSummary,
     RealArray,
     ReferenceArray,
+    exit_skipping_teardown,
     real_array,
     reference_array,
 )
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+#: Rows the recorder holds before it hands them to its sink.
+CHUNK_ROWS = 4096
+#: After a first Ctrl-C, how long the loop may take to reach its next safe point before
+#: the run says which FMU call it is waiting for [s].
+INTERRUPT_NOTICE_S = 2.0
+#: Exit codes of a run the watchdog ends (as the command line's): aborted by a second
+#: Ctrl-C (128 + SIGINT) and an FMU call beyond ``call_timeout``.
+EXIT_ABORTED, EXIT_TIMEOUT = 130, 1
 
 
 @dataclass(frozen=True)
@@ -95,9 +111,37 @@ class Limit:
 class StopInfo:
     """Why and when a run ended early."""
 
-    kind: str  # "limit", "nan", "fmu_error", "interrupted"
+    kind: str  # "limit", "nan", "fmu_error", "interrupted", "aborted", "fmu_timeout"
     time: float
     message: str
+
+
+class RowSink(Protocol):
+    """Where the recorder hands its rows, a block at a time (files, metrics, plots)."""
+
+    def open(self, names: list[str], rows: int) -> None:
+        """Before the first block: the column names and how many rows a complete run has."""
+
+    def write(self, block: np.ndarray) -> None:
+        """The next rows, shape (n, len(names)); the array is reused after the call."""
+
+
+class ColumnCollector:
+    """A :class:`RowSink` that keeps every row in memory (:attr:`MasterResult.columns`)."""
+
+    def __init__(self):
+        self.names: list[str] = []
+        self.blocks: list[np.ndarray] = []
+
+    def open(self, names: list[str], rows: int) -> None:
+        self.names, self.blocks = list(names), []
+
+    def write(self, block: np.ndarray) -> None:
+        self.blocks.append(block.copy())
+
+    def columns(self) -> dict[str, np.ndarray]:
+        table = np.concatenate(self.blocks) if self.blocks else np.empty((0, len(self.names)))
+        return {name: table[:, j].copy() for j, name in enumerate(self.names)}
 
 
 @dataclass
@@ -107,7 +151,8 @@ class MasterResult:
     Attributes
     ----------
     columns : dict
-        ``"time"`` and ``"instance.variable"`` -> 1-D array, one entry per recorded instant.
+        ``"time"`` and ``"instance.variable"`` -> 1-D array, one entry per recorded instant;
+        empty when the rows went to a sink of the caller's.
     stop : StopInfo or None
         Set when the run ended before the stop time.
     wall_time_s : float
@@ -119,8 +164,10 @@ class MasterResult:
     profile : dict or None
         With ``profile=True``: seconds spent inside each instance's FMI calls and in the
         master (the rest of the loop).
-    log : list of LogMessage
-        What the FMUs logged with status warning or worse.
+    log : LogSummary
+        What the FMUs logged: counts, first and last message per instance and status.
+    rows : int
+        Rows recorded.
     """
 
     columns: dict[str, np.ndarray]
@@ -129,7 +176,31 @@ class MasterResult:
     simulated_time_s: float
     steps: int
     profile: dict[str, float] | None = None
-    log: list[LogMessage] = field(default_factory=list)
+    log: LogSummary = field(default_factory=LogSummary)
+    rows: int = 0
+
+
+class CallRecord:
+    """The FMI call the loop is in (or made last) and the macro step's time: plain
+    attribute stores in the hot path, read by the watchdog of a stuck run.
+
+    Attributes
+    ----------
+    call : tuple of (str, str) or None
+        (instance, FMI function); None while the master writes results.
+    time : float
+        Start of the current macro step [s].
+    """
+
+    __slots__ = ("call", "time")
+
+    def __init__(self, time: float = 0.0):
+        self.call: tuple[str, str] | None = None
+        self.time = time
+
+    def describe(self) -> str:
+        instance, function = self.call or ("the master", "writing results")
+        return f"{instance} is inside {function} since t = {self.time:.6g} s"
 
 
 class StopSimulation(Exception):  # noqa: N818 - a stop, not an error
@@ -176,7 +247,7 @@ class _Instance:
     __slots__ = (
         "name", "fmu", "every", "outputs", "connected", "inputs", "copy_plan",
         "output_order", "out_values", "in_values", "publish", "read_unconnected",
-        "copy_inputs", "set_and_step",
+        "copy_inputs", "set_and_step", "calls",
     )  # fmt: skip
 
     def __init__(self, spec: InstanceSpec, fmu: FmuInstance, every: int):
@@ -190,9 +261,11 @@ class _Instance:
         self.inputs: list[str] = []
         self.copy_plan: list[tuple[int, ctypes.Array, int]] = []
 
-    def prepare(self, step: float) -> None:
+    def prepare(self, step: float, calls: CallRecord) -> None:
         """Lay out the arrays and build the FMI calls, once ``connected`` and ``inputs``
-        are known (the copy plan, which needs every source's layout, comes after)."""
+        are known (the copy plan, which needs every source's layout, comes after); each
+        call notes itself in ``calls``."""
+        self.calls = calls
         fmu = self.fmu
         self.output_order = self.connected + [n for n in self.outputs if n not in self.connected]
         self.out_values = real_array(len(self.output_order))
@@ -231,8 +304,10 @@ class _Instance:
             self.out_values, first * ctypes.sizeof(RealArray)
         )
         size = ctypes.c_size_t(last - first)
+        calls, label = self.calls, (name, "fmi2GetReal")
 
         def read(t):
+            calls.call = label
             status = get_real(component, references, size, values)
             if status > FMI2_WARNING:
                 raise FmuError(name, "fmi2GetReal", status, t)
@@ -254,12 +329,15 @@ class _Instance:
         set_real, do_step = self.fmu.set_real_function, self.fmu.do_step_function
         in_values, n_inputs = self.in_values, len(self.inputs)
         size = ctypes.c_size_t(n_inputs)
+        calls, set_label, step_label = self.calls, (name, "fmi2SetReal"), (name, "fmi2DoStep")
 
         def set_and_step(t):
             if n_inputs:
+                calls.call = set_label
                 status = set_real(component, in_references, size, in_values)
                 if status > FMI2_WARNING:
                     raise FmuError(name, "fmi2SetReal", status, t)
+            calls.call = step_label
             status = do_step(component, t, period, 1)
             if status > FMI2_WARNING:
                 raise FmuError(name, "fmi2DoStep", status, t)
@@ -275,10 +353,19 @@ class _Instance:
 class _Recorder:
     """The recorded rows: every output of every instance at each recording instant.
 
+    Rows collect in a buffer of ``chunk_rows`` and go to the sink a block at a time
+    (columns in each instance's declared order), so memory does not grow with the run.
     Also the place where a run is stopped for a non-finite value or a broken limit.
     """
 
-    def __init__(self, instances: list[_Instance], n_rows: int, limits: Sequence[Limit]):
+    def __init__(
+        self,
+        instances: list[_Instance],
+        chunk_rows: int,
+        limits: Sequence[Limit],
+        sink: RowSink,
+        rows: int,
+    ):
         self.names = ["time"]
         self.slices = []
         for instance in instances:
@@ -286,22 +373,37 @@ class _Recorder:
             self.names += [f"{instance.name}.{n}" for n in instance.output_order]
             view = np.frombuffer(instance.out_values, dtype=np.float64)
             self.slices.append((first, len(self.names), view))
-        self.rows = np.full((n_rows, len(self.names)), np.nan)
-        self.count = 0
+        self.rows = np.full((chunk_rows, len(self.names)), np.nan)
+        self.count = 0  # rows in the buffer
+        self.handed = 0  # rows given to the sink
+        self.sink_seconds = 0.0  # wall time inside the sink
         self.limits = [(self.names.index(limit.column), limit) for limit in limits]
         self.unconnected_reads = [
             i.read_unconnected for i in instances if i.read_unconnected is not None
         ]
+        index = {name: j for j, name in enumerate(self.names)}
+        self.ordered = ["time"] + [f"{i.name}.{o}" for i in instances for o in i.outputs]
+        self.order = np.array([index[name] for name in self.ordered], dtype=np.intp)
+        self.block = np.empty_like(self.rows)
+        #: Held while a row is stored or rows go to the sink: the watchdog of a stuck run
+        #: takes it for good before it writes what was recorded.
+        self.lock = threading.Lock()
+        self.sink = sink
+        self.calls: CallRecord | None = None
+        sink.open(self.ordered, rows)
 
     def record(self, t: float) -> None:
         """Store the outputs at ``t``; StopSimulation on NaN or a broken limit."""
         for read in self.unconnected_reads:
             read(t)
-        values = self.rows[self.count]
-        values[0] = t
-        for first, last, view in self.slices:
-            values[first:last] = view
-        self.count += 1
+        with self.lock:
+            values = self.rows[self.count]
+            values[0] = t
+            for first, last, view in self.slices:
+                values[first:last] = view
+            self.count += 1
+            if self.count == len(self.rows):
+                self._flush()
         if not np.isfinite(values).all():
             bad = [self.names[j] for j in np.flatnonzero(~np.isfinite(values))]
             raise StopSimulation(
@@ -317,12 +419,23 @@ class _Recorder:
                     )
                 )
 
-    def columns(self, instances: list[_Instance]) -> dict[str, np.ndarray]:
-        """The recorded columns, each instance's outputs in their declared order."""
-        used = self.rows[: self.count]
-        index = {name: j for j, name in enumerate(self.names)}
-        ordered = ["time"] + [f"{i.name}.{output}" for i in instances for output in i.outputs]
-        return {name: used[:, index[name]].copy() for name in ordered}
+    def flush(self) -> None:
+        """Hand the buffered rows to the sink."""
+        with self.lock:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self.count:
+            return
+        if self.calls is not None:
+            self.calls.call = None  # no FMU call while the sink writes
+        began = wall_clock.perf_counter()
+        block = self.block[: self.count]
+        np.take(self.rows[: self.count], self.order, axis=1, out=block)
+        self.sink.write(block)
+        self.handed += self.count
+        self.count = 0
+        self.sink_seconds += wall_clock.perf_counter() - began
 
 
 class Master:
@@ -341,8 +454,14 @@ class Master:
     limits : sequence of Limit
         Checked at every recording instant.
     log : callable, optional
-        Receives FMU log messages as they arrive (those of status warning or worse are
-        also kept in :attr:`MasterResult.log`).
+        Receives FMU log messages as they arrive (:attr:`MasterResult.log` counts them).
+    chunk_rows : int
+        Rows the recorder buffers before it hands them to the sink.
+    call_timeout : float, optional
+        Wall-clock limit of one FMI call in the loop [s]: a call that takes longer ends
+        the run as a second Ctrl-C does (what was recorded is handed to ``on_abort`` of
+        :meth:`run`, then the process exits with code 1): a call that never returns
+        cannot be taken back.
     """
 
     def __init__(
@@ -354,6 +473,8 @@ class Master:
         output_interval: float = 0.01,
         limits: Sequence[Limit] = (),
         log: Callable[[LogMessage], None] | None = None,
+        chunk_rows: int = CHUNK_ROWS,
+        call_timeout: float | None = None,
     ):
         if algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm {algorithm!r}: allowed {', '.join(ALGORITHMS)}")
@@ -363,8 +484,10 @@ class Master:
         self.algorithm = algorithm
         self.record_every = _multiple(output_interval, step, "output_interval")
         self.limits = list(limits)
+        self.chunk_rows = int(chunk_rows)
+        self.call_timeout = call_timeout
         self._log_sink = log
-        self._kept_log: list[LogMessage] = []
+        self._log = LogSummary()
 
     # -- public ----------------------------------------------------------------------------
     def run(
@@ -373,6 +496,8 @@ class Master:
         start_time: float = 0.0,
         progress: Callable[[float], None] | None = None,
         profile: bool = False,
+        sink: RowSink | None = None,
+        on_abort: Callable[[MasterResult], int] | None = None,
     ) -> MasterResult:
         """Instantiate, initialise, simulate to ``stop_time`` and free every instance.
 
@@ -382,6 +507,14 @@ class Master:
             Called with the simulated time about every simulated second.
         profile : bool
             Time each instance's FMI calls separately (adds a little overhead).
+        sink : RowSink, optional
+            Receives the recorded rows a block at a time; by default they are kept in
+            :attr:`MasterResult.columns`.
+        on_abort : callable, optional
+            Called by the watchdog thread when the run must end inside an FMU call (a
+            second Ctrl-C, ``call_timeout``), after the recorded rows went to ``sink``:
+            ``on_abort(result)`` writes what it needs and returns the exit code of the
+            process, which then ends at once (the stuck call cannot be taken back).
         """
         n_steps = _multiple(stop_time - start_time, self.step, "stop_time")
         instances: list[_Instance] = []
@@ -390,23 +523,23 @@ class Master:
                 fmu = FmuInstance(spec.path, spec.name, log=self._on_log)
                 every = 1 if spec.period is None else _multiple(spec.period, self.step, spec.name)
                 instances.append(_Instance(spec, fmu, every))
-            self._connect({instance.name: instance for instance in instances})
+            self._calls = CallRecord(start_time)
+            self._connect({instance.name: instance for instance in instances}, self._calls)
             for instance, spec in zip(instances, self.specs, strict=True):
                 instance.fmu.set_start_values(spec.start_values)
                 instance.fmu.initialize(start_time, stop_time)
-            return self._simulate(instances, n_steps, start_time, progress, profile)
+            return self._simulate(instances, n_steps, start_time, progress, profile, sink, on_abort)
         finally:
             for instance in instances:
                 instance.fmu.close()
 
     # -- preparation ---------------------------------------------------------------------------
     def _on_log(self, message: LogMessage) -> None:
-        if message.status >= FMI2_WARNING:
-            self._kept_log.append(message)
+        self._log.add(message)
         if self._log_sink is not None:
             self._log_sink(message)
 
-    def _connect(self, by_name: dict[str, _Instance]) -> None:
+    def _connect(self, by_name: dict[str, _Instance], calls: CallRecord) -> None:
         """Check every connection, lay out each instance's arrays and its copy plan."""
         for connection in self.connections:
             source_name, source_variable, target_name, target_variable = connection.split()
@@ -427,7 +560,7 @@ class Master:
                 source.connected.append(source_variable)
             by_name[target_name].inputs.append(target_variable)
         for instance in by_name.values():
-            instance.prepare(self.step)
+            instance.prepare(self.step, calls)
         for connection in self.connections:
             source_name, source_variable, target_name, target_variable = connection.split()
             source, target = by_name[source_name], by_name[target_name]
@@ -442,9 +575,14 @@ class Master:
             instance.copy_inputs = instance.copier()
 
     # -- the loop ----------------------------------------------------------------------------
-    def _simulate(self, instances, n_steps, start_time, progress, profile) -> MasterResult:
+    def _simulate(
+        self, instances, n_steps, start_time, progress, profile, sink, on_abort
+    ) -> MasterResult:
         h, record_every = self.step, self.record_every
-        recorder = _Recorder(instances, n_steps // record_every + 1, self.limits)
+        rows = n_steps // record_every + 1  # every record_every-th step and the end
+        collector = ColumnCollector() if sink is None else None
+        recorder = _Recorder(instances, self.chunk_rows, self.limits, sink or collector, rows)
+        calls = recorder.calls = self._calls
         timers = {instance.name: 0.0 for instance in instances}
         for instance in instances:
             instance.read_all(start_time)  # the outputs after initialisation, valid at t0
@@ -462,10 +600,39 @@ class Master:
         steps_done = 0
         interrupt = _InterruptFlag()
         started = wall_clock.perf_counter()
+
+        def result(stop: StopInfo | None, steps: int, wall_time: float) -> MasterResult:
+            profile_result = None
+            if profile:
+                profile_result = dict(timers)
+                profile_result["master"] = wall_time - sum(timers.values())
+            return MasterResult(
+                columns=collector.columns() if collector is not None else {},
+                stop=stop,
+                wall_time_s=wall_time,
+                simulated_time_s=steps * h,
+                steps=steps,
+                profile=profile_result,
+                log=self._log,
+                rows=recorder.handed,
+            )
+
+        def abort(kind: str, message: str) -> MasterResult:
+            """The run so far, for the watchdog: the recorder is locked for good."""
+            recorder.lock.acquire()
+            recorder._flush()
+            steps = round((calls.time - start_time) / h)
+            wall_time = wall_clock.perf_counter() - started - recorder.sink_seconds
+            for instance in instances:
+                instance.fmu.remove_files()
+            return result(StopInfo(kind, calls.time, message), steps, wall_time)
+
+        watchdog = _Watchdog(calls, interrupt, self.call_timeout, abort, on_abort)
         try:
             for chunk_start in range(0, n_steps, chunk):
                 for k in range(chunk_start, min(chunk_start + chunk, n_steps)):
                     t = start_time + k * h
+                    calls.time = t
                     phase = k % cycle
                     for instance in slow_due[phase]:  # outputs of doStep(t - H, H) valid now
                         instance.publish(t)
@@ -479,6 +646,7 @@ class Master:
                     progress(start_time + steps_done * h)
             if n_steps % record_every == 0:  # the last instant, as every other one
                 t_end = start_time + n_steps * h
+                calls.time = t_end
                 for instance in slow_due[n_steps % cycle]:
                     instance.publish(t_end)
                 record(t_end)
@@ -492,21 +660,11 @@ class Master:
             t_stop = start_time + steps_done * h
             stop = StopInfo("interrupted", t_stop, f"interrupted (Ctrl-C) at t = {t_stop:.3f} s")
         finally:
+            watchdog.stop()
             interrupt.restore()
-        wall_time = wall_clock.perf_counter() - started
-        profile_result = None
-        if profile:
-            profile_result = dict(timers)
-            profile_result["master"] = wall_time - sum(timers.values())
-        return MasterResult(
-            columns=recorder.columns(instances),
-            stop=stop,
-            wall_time_s=wall_time,
-            simulated_time_s=steps_done * h,
-            steps=steps_done,
-            profile=profile_result,
-            log=list(self._kept_log),
-        )
+        recorder.flush()
+        wall_time = wall_clock.perf_counter() - started - recorder.sink_seconds
+        return result(stop, steps_done, wall_time)
 
     @staticmethod
     def _gauss_seidel(due: list[_Instance], t: float) -> None:
@@ -529,10 +687,10 @@ class Master:
                 instance.publish(t)
 
     def _last_error_text(self, instance_name: str) -> str:
-        for message in reversed(self._kept_log):
-            if message.instance == instance_name:
-                return message.text.strip().splitlines()[-1] if message.text.strip() else ""
-        return ""
+        message = self._log.last_problem.get(instance_name)
+        if message is None or not message.text.strip():
+            return ""
+        return message.text.strip().splitlines()[-1]
 
 
 class _InterruptFlag:
@@ -555,10 +713,149 @@ class _InterruptFlag:
     def _request(self, signum, frame) -> None:
         self.requested = True
 
+    @property
+    def installed(self) -> bool:
+        return self._previous is not None
+
     def restore(self) -> None:
         if self._previous is not None:
             signal.signal(signal.SIGINT, self._previous)
             self._previous = None
+
+
+class _Watchdog:
+    """A thread that acts when the loop cannot: an FMU call that does not return.
+
+    Python runs a signal handler only in the main thread and between bytecodes, never
+    inside a C call, so while an FMU is stuck the loop never sees its interrupt flag.
+    The C-level handler still writes each signal's number to the wakeup file descriptor
+    (:func:`signal.set_wakeup_fd`); this thread waits on it and on the clock:
+
+    * a first Ctrl-C sets the flag; if the loop is still inside the same FMU call
+      :data:`INTERRUPT_NOTICE_S` later, one line on stderr says which (:class:`CallRecord`);
+    * a second Ctrl-C, or one call lasting ``call_timeout``, ends the run from here:
+      ``abort`` locks the recorder and returns the run so far, ``on_abort`` writes it and
+      gives the exit code, and the process ends (:func:`exit_skipping_teardown`).
+
+    The thread holds no lock the loop waits for and wakes only on a signal or, with a
+    ``call_timeout``, a few times per second.  It can act while the loop is in a native FMU
+    (called without the GIL, :class:`pendulum3d.cosim.fmi.FmuInstance`) or in Python code
+    of a pythonfmu FMU (which hands over the GIL every few milliseconds); not while a
+    pythonfmu FMU is stuck in a C extension that holds the GIL.
+    """
+
+    def __init__(self, calls, interrupt, call_timeout, abort, on_abort):
+        self.calls, self.interrupt, self.call_timeout = calls, interrupt, call_timeout
+        self.abort, self.on_abort = abort, on_abort
+        self._state = threading.Lock()  # taken for good by an abort, or by stop()
+        self._stopped = False
+        self._previous_fd = None
+        self._receive, self._send = socket.socketpair()
+        for end in (self._receive, self._send):
+            end.setblocking(False)
+        if interrupt.installed:
+            self._previous_fd = signal.set_wakeup_fd(self._send.fileno(), warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._watch, name="cosim-watchdog", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """End the thread (the loop is done); blocks for good if an abort is under way."""
+        with self._state:
+            self._stopped = True
+        try:
+            self._send.send(b"\0")  # wake it up
+        except OSError:
+            pass
+        self._thread.join()
+        if self._previous_fd is not None:
+            signal.set_wakeup_fd(self._previous_fd)
+        self._receive.close()
+        self._send.close()
+
+    def _watch(self) -> None:
+        interrupts, first_interrupt, noticed = 0, 0.0, False
+        seen, seen_since = None, wall_clock.monotonic()
+        while True:
+            if self.call_timeout is not None:
+                poll = min(0.1, self.call_timeout / 4)
+            else:
+                poll = 0.1 if interrupts and not noticed else None
+            readable, _, _ = select.select([self._receive], [], [], poll)
+            if self._stopped:
+                return
+            if readable:
+                try:
+                    data = self._receive.recv(64)
+                except BlockingIOError:
+                    data = b""
+                for _ in range(data.count(signal.SIGINT)):
+                    interrupts += 1
+                    self.interrupt.requested = True
+                    if interrupts == 1:
+                        first_interrupt = wall_clock.monotonic()
+                if interrupts >= 2:
+                    self._end("aborted", f"aborted (second Ctrl-C): {self.calls.describe()}")
+            now = wall_clock.monotonic()
+            current = (self.calls.call, self.calls.time)
+            if current != seen:
+                seen, seen_since = current, now
+            stuck_for = now - seen_since if current[0] is not None else 0.0
+            if (
+                interrupts == 1
+                and not noticed
+                and now - first_interrupt >= INTERRUPT_NOTICE_S
+                and stuck_for >= INTERRUPT_NOTICE_S
+            ):
+                noticed = True
+                _say(
+                    f"cosim: waiting for the loop to stop: {self.calls.describe()} "
+                    f"(for {stuck_for:.1f} s); press Ctrl-C again to abort"
+                )
+            if self.call_timeout is not None and stuck_for >= self.call_timeout:
+                instance, function = current[0]
+                self._end(
+                    "fmu_timeout",
+                    f"{instance}: {function} did not return within the call timeout of "
+                    f"{self.call_timeout:g} s (called at t = {current[1]:.6g} s)",
+                )
+
+    def _end(self, kind: str, message: str) -> None:
+        if not self._state.acquire(blocking=False) or self._stopped:
+            return  # the loop has finished on its own
+        code = EXIT_ABORTED if kind == "aborted" else EXIT_TIMEOUT
+        try:
+            result = self.abort(kind, message)
+            if self.on_abort is not None:
+                code = self.on_abort(result)
+            else:
+                _say(f"cosim: {message}; ending the process")
+        except BaseException as error:  # noqa: BLE001 - the process ends either way
+            _say(f"cosim: {message}; writing the results failed: {error}")
+        exit_skipping_teardown(code)
+
+
+def _say(line: str) -> None:
+    """One line on stderr, from any thread."""
+    try:
+        os.write(sys.stderr.fileno(), (line + "\n").encode(errors="replace"))
+    except (OSError, ValueError):
+        pass
+
+
+def output_names(specs: Sequence[InstanceSpec]) -> list[str]:
+    """The columns a run of ``specs`` records (``time``, ``instance.variable``), read from
+    the model descriptions."""
+    import fmpy
+
+    names = ["time"]
+    for spec in specs:
+        description = fmpy.read_model_description(spec.path)
+        names += [
+            f"{spec.name}.{v.name}"
+            for v in description.modelVariables
+            if v.causality == "output" and v.type == "Real"
+        ]
+    return names
 
 
 def timed(function: Callable, timers: dict[str, float], name: str) -> Callable:

@@ -1,8 +1,16 @@
-"""Metrics of a closed-loop run, computed from the recorded columns."""
+"""Metrics of a closed-loop run, computed from the recorded rows as they stream past.
+
+:class:`RunMetrics` takes the rows in blocks of any size and keeps only running extremes
+and the partial sums of :class:`PairwiseSum`, so a run of any length needs the same
+memory; :func:`compute_metrics` is the same computation on whole columns.  Both give the
+numbers numpy gives on whole columns to the last bit (``np.max`` and the pairwise
+summation of ``np.mean``).
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Generator, Mapping, Sequence
 
 import numpy as np
 
@@ -19,12 +27,189 @@ def default_window_start(stop_time: float, problem: str) -> float:
     return 0.5 * stop_time
 
 
-def _rms(values: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(values * values))) if values.size else math.nan
+#: numpy sums at most this many values without splitting (``PW_BLOCKSIZE``).
+NUMPY_PAIRWISE_BLOCK = 128
 
 
-def _max_abs(values: np.ndarray) -> float:
-    return float(np.max(np.abs(values))) if values.size else math.nan
+class PairwiseSum:
+    """The sum of ``n`` float64 values fed in pieces, bit-identical to ``np.sum`` of all.
+
+    numpy adds a contiguous float64 array by pairwise summation: an array of more than 128
+    values is split at ``n2 = n // 2`` rounded down to a multiple of 8 and each part is
+    summed the same way, so the tree of partial sums depends on ``n`` alone.  With ``n``
+    known up front the same tree is walked as values arrive: each subtree of at most
+    ``block`` values is summed by numpy itself (``np.add.reduce(part, initial=-0.0)`` is
+    that subtree's sum exactly, -0.0 adding nothing), and the subtree sums are added in the
+    tree's order, ``0.0 + root`` as ``np.add.reduce`` starts from its identity.  Memory: at
+    most ``block`` pending values plus what one :meth:`add` brings.
+
+    Parameters
+    ----------
+    n : int
+        How many values will be added.
+    block : int
+        Largest subtree summed at once (>= 128).
+    """
+
+    def __init__(self, n: int, block: int = 4096):
+        self.n = n
+        self.count = 0
+        self.total: float | None = 0.0 if n == 0 else None
+        self._pending: list[np.ndarray] = []
+        self._pending_count = 0
+        self._tree = _pairwise_tree(n, max(block, NUMPY_PAIRWISE_BLOCK))
+        self._need = next(self._tree) if n > 0 else 0
+
+    def add(self, values: np.ndarray) -> None:
+        """Add the next values (1-D float64, any length; together at most ``n``)."""
+        if values.size == 0:
+            return
+        self.count += values.size
+        if self.count > self.n:
+            raise ValueError(f"more than the announced {self.n} values")
+        self._pending.append(values)
+        self._pending_count += values.size
+        while self.total is None and self._pending_count >= self._need:
+            data = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
+            part = float(np.add.reduce(data[: self._need], initial=-0.0))
+            rest = data[self._need :]
+            self._pending = [rest] if rest.size else []
+            self._pending_count = rest.size
+            try:
+                self._need = self._tree.send(part)
+            except StopIteration as finished:
+                self.total = 0.0 + finished.value
+
+
+def _pairwise_tree(n: int, block: int) -> Generator[int, float, float]:
+    """numpy's summation tree of ``n`` values: yields the sizes of the subtrees to sum
+    (in order), receives their sums, returns the root's."""
+    if n <= block:
+        return (yield n)
+    half = n // 2
+    half -= half % 8
+    left = yield from _pairwise_tree(half, block)
+    right = yield from _pairwise_tree(n - half, block)
+    return left + right
+
+
+class IncompleteRowsError(ValueError):
+    """Fewer rows arrived than :class:`RunMetrics` was told: replay them with their count."""
+
+
+class RunMetrics:
+    """The metrics of :func:`compute_metrics`, accumulated over blocks of rows.
+
+    Parameters
+    ----------
+    rows : int
+        How many rows will arrive (the sums follow numpy's order, which depends on it).
+    window_start : float
+        Start of the window of the settled metrics [s].
+    theta, gamma : float
+        Camera inclinations of the plant [rad]: angle metrics are taken from gravity.
+    has_camera : bool
+        Whether the rows hold ``camera.psi`` and ``camera.vartheta``.
+    """
+
+    _WHOLE = ("distance", "measurement_psi", "measurement_vartheta")
+    _WINDOW = ("psi", "vartheta", "distance")
+    _MAXIMA = ("psi", "vartheta", "V_x", "V_y", "distance_window", "offset_window")
+
+    def __init__(
+        self,
+        rows: int,
+        window_start: float,
+        theta: float = 0.0,
+        gamma: float = 0.0,
+        has_camera: bool = True,
+    ):
+        self.rows, self.window_start = rows, float(window_start)
+        self.theta, self.gamma, self.has_camera = theta, gamma, has_camera
+        self.seen = 0
+        self.window_rows: int | None = None  # rows of the window, once it has begun
+        whole = self._WHOLE if has_camera else self._WHOLE[:1]
+        self.sums = {name: PairwiseSum(rows) for name in whole}
+        self.window_sums: dict[str, PairwiseSum] = {}
+        self.maxima: dict[str, float] = {}
+
+    def add(self, columns: Mapping[str, np.ndarray]) -> None:
+        """The next rows: ``time``, ``plant.psi``, ... -> 1-D arrays of one length."""
+        time = columns["time"]
+        if time.size == 0:
+            return
+        psi = columns["plant.psi"] - self.theta
+        vartheta = columns["plant.vartheta"] - self.gamma
+        distance = np.hypot(
+            columns["plant.x"] - columns["reference.r_x"],
+            columns["plant.y"] - columns["reference.r_y"],
+        )
+        self._maximum("psi", psi)
+        self._maximum("vartheta", vartheta)
+        self._maximum("V_x", columns["controller.V_x"])
+        self._maximum("V_y", columns["controller.V_y"])
+        self.sums["distance"].add(distance * distance)
+        if self.has_camera:
+            for name, angle in (("psi", psi), ("vartheta", vartheta)):
+                error = columns[f"camera.{name}"] - angle
+                self.sums[f"measurement_{name}"].add(error * error)
+        inside = np.flatnonzero(time >= self.window_start - 1e-9)
+        if inside.size:
+            first = int(inside[0])
+            if inside.size != time.size - first:
+                raise ValueError("time must increase: the window is the last rows")
+            if self.window_rows is None:
+                self.window_rows = self.rows - (self.seen + first)
+                self.window_sums = {n: PairwiseSum(self.window_rows) for n in self._WINDOW}
+            elif first:
+                raise ValueError("time must increase: the window is the last rows")
+            for name, values in (("psi", psi), ("vartheta", vartheta), ("distance", distance)):
+                part = values[first:]
+                self.window_sums[name].add(part * part)
+            self._maximum("distance_window", distance[first:])
+            self._maximum(
+                "offset_window", np.hypot(columns["plant.x"][first:], columns["plant.y"][first:])
+            )
+        self.seen += time.size
+
+    def _maximum(self, name: str, values: np.ndarray) -> None:
+        largest = np.max(np.abs(values))
+        previous = self.maxima.get(name)
+        self.maxima[name] = float(largest if previous is None else np.maximum(previous, largest))
+
+    def result(self) -> dict[str, float | None]:
+        """The metrics (as :func:`compute_metrics`); IncompleteRowsError if rows are missing."""
+        if self.seen != self.rows:
+            raise IncompleteRowsError(f"{self.seen} of {self.rows} rows arrived")
+
+        def rms(summed: PairwiseSum | None) -> float:
+            if summed is None or summed.n == 0:
+                return math.nan
+            return math.sqrt(summed.total / summed.n)
+
+        window = self.window_sums.get
+        metrics = {
+            "max_abs_psi_deg": self.maxima.get("psi", math.nan) * DEG,
+            "max_abs_vartheta_deg": self.maxima.get("vartheta", math.nan) * DEG,
+            "max_abs_V_x": self.maxima.get("V_x", math.nan),
+            "max_abs_V_y": self.maxima.get("V_y", math.nan),
+            "rms_tracking_error_m": rms(self.sums["distance"]),
+            "window_start_s": self.window_start,
+            "rms_psi_window_deg": rms(window("psi")) * DEG,
+            "rms_vartheta_window_deg": rms(window("vartheta")) * DEG,
+            "rms_tracking_error_window_m": rms(window("distance")),
+            "max_tracking_error_window_m": self.maxima.get("distance_window", math.nan),
+            "max_cart_offset_window_m": self.maxima.get("offset_window", math.nan),
+        }
+        if self.has_camera:
+            metrics["rms_measurement_error_psi_deg"] = rms(self.sums["measurement_psi"]) * DEG
+            metrics["rms_measurement_error_vartheta_deg"] = (
+                rms(self.sums["measurement_vartheta"]) * DEG
+            )
+        return {
+            key: (None if isinstance(v, float) and math.isnan(v) else v)
+            for key, v in metrics.items()
+        }
 
 
 def gravity_angles(columns: dict[str, np.ndarray], theta: float = 0.0, gamma: float = 0.0):
@@ -58,37 +243,28 @@ def compute_metrics(
     Returns
     -------
     dict
-        Angles in degrees (keys ending ``_deg``), positions in m, voltages in V.
+        Angles in degrees (keys ending ``_deg``), positions in m, voltages in V.  RMS
+        values are ``sqrt(np.mean(v * v))`` and maxima ``np.max(np.abs(v))`` of the whole
+        columns, to the last bit (:class:`RunMetrics` on a single block).
     """
-    time = columns["time"]
-    psi, vartheta = gravity_angles(columns, theta, gamma)
-    error_x = columns["plant.x"] - columns["reference.r_x"]
-    error_y = columns["plant.y"] - columns["reference.r_y"]
-    distance = np.hypot(error_x, error_y)
-    window = time >= window_start - 1e-9
-    metrics = {
-        "max_abs_psi_deg": _max_abs(psi) * DEG,
-        "max_abs_vartheta_deg": _max_abs(vartheta) * DEG,
-        "max_abs_V_x": _max_abs(columns["controller.V_x"]),
-        "max_abs_V_y": _max_abs(columns["controller.V_y"]),
-        "rms_tracking_error_m": _rms(distance),
-        "window_start_s": float(window_start),
-        "rms_psi_window_deg": _rms(psi[window]) * DEG,
-        "rms_vartheta_window_deg": _rms(vartheta[window]) * DEG,
-        "rms_tracking_error_window_m": _rms(distance[window]),
-        "max_tracking_error_window_m": _max_abs(distance[window]),
-        "max_cart_offset_window_m": _max_abs(
-            np.hypot(columns["plant.x"], columns["plant.y"])[window]
-        ),
-    }
-    if "camera.psi" in columns:
-        metrics["rms_measurement_error_psi_deg"] = _rms(columns["camera.psi"] - psi) * DEG
-        metrics["rms_measurement_error_vartheta_deg"] = (
-            _rms(columns["camera.vartheta"] - vartheta) * DEG
-        )
-    return {
-        key: (None if isinstance(v, float) and math.isnan(v) else v) for key, v in metrics.items()
-    }
+    metrics = RunMetrics(len(columns["time"]), window_start, theta, gamma, "camera.psi" in columns)
+    metrics.add(columns)
+    return metrics.result()
+
+
+def metrics_of_blocks(
+    blocks: Sequence[Mapping[str, np.ndarray]] | None,
+    rows: int,
+    window_start: float,
+    theta: float = 0.0,
+    gamma: float = 0.0,
+    has_camera: bool = True,
+) -> dict[str, float | None]:
+    """:func:`compute_metrics` of ``rows`` rows that arrive as ``blocks`` (an iterable)."""
+    metrics = RunMetrics(rows, window_start, theta, gamma, has_camera)
+    for block in blocks or ():
+        metrics.add(block)
+    return metrics.result()
 
 
 #: Bands for the settling times of the comparison table: 2 % of the initial angle

@@ -1,11 +1,22 @@
-"""Run a scenario: build what is missing, couple the four FMUs, simulate, write results."""
+"""Run a scenario: build what is missing, couple the four FMUs, simulate, write results.
+
+With ``write=True`` the recorded rows stream into the result files of a staging folder
+(:class:`RunOutput`) while the run goes on; the metrics accumulate from the same stream
+(:class:`pendulum3d.cosim.metrics.RunMetrics`) and the plots come from a bounded,
+evenly decimated copy, so memory does not grow with the stop time.  The staging folder
+is swapped in when the run ends, however it ends: complete, stopped early, or aborted
+inside an FMU call by the master's watchdog.
+"""
 
 from __future__ import annotations
 
 import math
+import signal
 import sys
+import threading
 import time as wall_clock
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,8 +24,22 @@ import numpy as np
 
 from pendulum3d.controllers.registry import CONTROLLERS
 from pendulum3d.cosim.build import build_all
-from pendulum3d.cosim.master import Master, StopInfo
-from pendulum3d.cosim.metrics import compute_metrics, default_window_start
+from pendulum3d.cosim.master import (
+    CHUNK_ROWS,
+    EXIT_ABORTED,
+    EXIT_TIMEOUT,
+    Master,
+    MasterResult,
+    StopInfo,
+    output_names,
+)
+from pendulum3d.cosim.metrics import (
+    IncompleteRowsError,
+    RunMetrics,
+    compute_metrics,
+    default_window_start,
+    metrics_of_blocks,
+)
 from pendulum3d.cosim.scenario import Scenario, load_scenario
 from pendulum3d.cosim.system import (
     CONNECTIONS,
@@ -22,6 +47,12 @@ from pendulum3d.cosim.system import (
     fall_limits,
     instances_in_order,
 )
+
+#: The columns the metrics read.
+METRIC_COLUMNS = (
+    "time", "plant.psi", "plant.vartheta", "plant.x", "plant.y", "reference.r_x",
+    "reference.r_y", "controller.V_x", "controller.V_y", "camera.psi", "camera.vartheta",
+)  # fmt: skip
 
 
 @dataclass
@@ -32,7 +63,9 @@ class RunResult:
     ----------
     scenario : Scenario
     columns : dict
-        ``time`` and ``instance.variable`` -> 1-D array (SI units).
+        ``time`` and ``instance.variable`` -> 1-D array (SI units): every recorded row
+        with ``write=False``; with ``write=True`` the rows the plots were drawn from (every
+        ``decimation``-th row, at most :data:`pendulum3d.cosim.results.PLOT_ROWS`).
     metrics : dict
         What metrics.json holds.
     stop : StopInfo or None
@@ -41,6 +74,10 @@ class RunResult:
         Where the files were written.
     profile : dict or None
         Seconds inside each instance's FMI calls and in the master (``profile=True``).
+    log : LogSummary
+        What the FMUs logged (all of it is in ``fmu.log`` when written).
+    decimation : int
+        Row stride of ``columns`` (1: every recorded row).
     """
 
     scenario: Scenario
@@ -49,7 +86,8 @@ class RunResult:
     stop: StopInfo | None
     out_dir: Path | None
     profile: dict | None
-    log: list
+    log: object
+    decimation: int = 1
 
 
 def run_scenario(
@@ -64,6 +102,9 @@ def run_scenario(
     progress: Callable[[float, float], None] | None = None,
     profile: bool = False,
     write: bool = True,
+    chunk_rows: int = CHUNK_ROWS,
+    call_timeout: float | None = None,
+    report: Callable[[RunResult], int] | None = None,
 ) -> RunResult:
     """Run a scenario through the FMUs and (optionally) write its result files.
 
@@ -84,7 +125,22 @@ def run_scenario(
     profile : bool
         Measure the time inside each FMU's calls and in the master.
     write : bool
-        Write the result files (False for in-memory studies and tests).
+        Write the result files, streaming (False: keep every row in memory instead, for
+        studies and tests).
+    chunk_rows : int
+        Rows the master buffers before they go to the files.
+    call_timeout : float, optional
+        Wall-clock limit of one FMI call [s] (as ``--call-timeout``; overrides the
+        scenario's ``call_timeout``).
+    report : callable, optional
+        If the run is aborted inside an FMU call (second Ctrl-C, ``call_timeout``), the
+        results so far are written and ``report(result)`` is called from the master's
+        watchdog thread; it returns the exit code of the process, which then ends.
+
+    Raises
+    ------
+    OutputError
+        The results folder cannot be used, or the results would not fit its disk.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(
@@ -94,6 +150,9 @@ def run_scenario(
             algorithm=algorithm,
             fmu_dir=fmu_dir,
         )
+    if call_timeout is not None:
+        scenario.call_timeout = call_timeout
+        scenario.document["call_timeout"] = call_timeout
     info = CONTROLLERS[scenario.controller_id]
     if info.problem != scenario.problem:
         print(
@@ -101,42 +160,165 @@ def run_scenario(
             f"controller but the reference is a {scenario.problem} problem",
             file=sys.stderr,
         )
-    master = Master(
-        instances_in_order(scenario.components, our_fmus(scenario, fmu_dir)),
-        CONNECTIONS,
-        step=scenario.step,
-        algorithm=scenario.algorithm,
-        output_interval=scenario.output_interval,
-        limits=fall_limits(scenario.fall_limit),
-    )
-    callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
-    result = master.run(scenario.stop_time, progress=callback, profile=profile)
-    columns = column_order(result.columns)
-    metrics = run_metrics(
-        scenario, columns, result.stop, result.steps, result.wall_time_s, result.profile
-    )
-    destination = None
-    if write:
-        destination = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
-        from pendulum3d.cosim.results import write_run
+    specs = instances_in_order(scenario.components, our_fmus(scenario, fmu_dir))
 
-        plotter = None
-        if plot:
+    def master(log=None) -> Master:
+        return Master(
+            specs,
+            CONNECTIONS,
+            step=scenario.step,
+            algorithm=scenario.algorithm,
+            output_interval=scenario.output_interval,
+            limits=fall_limits(scenario.fall_limit),
+            log=log,
+            chunk_rows=chunk_rows,
+            call_timeout=scenario.call_timeout,
+        )
+
+    callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
+    if not write:
+        result = master().run(scenario.stop_time, progress=callback, profile=profile)
+        columns = column_order(result.columns)
+        metrics = run_metrics(
+            scenario, columns, result.stop, result.steps, result.wall_time_s, result.profile
+        )
+        return RunResult(scenario, columns, metrics, result.stop, None, result.profile, result.log)
+
+    from pendulum3d.cosim.results import StagedFolder, check_free_space
+
+    destination = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
+    rows = round(scenario.stop_time / scenario.output_interval) + 1
+    check_free_space(destination, rows, len(output_names(specs)))
+    staged = StagedFolder(destination, "written by cosim run\n")
+    output = RunOutput(staged.path, scenario, chunk_rows, info.title if plot else None)
+
+    def aborted(result: MasterResult) -> int:
+        """From the watchdog: write what was recorded, swap it in, report."""
+        run = output.finish(result, plot=False)
+        run.out_dir = staged.commit()
+        if report is not None:
+            return report(run)
+        return EXIT_ABORTED if result.stop.kind == "aborted" else EXIT_TIMEOUT
+
+    try:
+        result = master(output.log).run(
+            scenario.stop_time, progress=callback, profile=profile, sink=output, on_abort=aborted
+        )
+        with _interrupts_deferred():
+            run = output.finish(result)
+            run.out_dir = staged.commit()
+    except BaseException:
+        output.close()
+        staged.discard()
+        raise
+    return run
+
+
+class RunOutput:
+    """The sink of a written run (:class:`pendulum3d.cosim.master.RowSink`): rows go to
+    results.csv, results.mat, the streaming metrics and the plots' decimated copy; the
+    FMUs' messages to fmu.log.
+
+    Parameters
+    ----------
+    folder : Path
+        The staging folder.
+    scenario : Scenario
+    chunk_rows : int
+        HDF5 chunk length of results.mat.
+    plot_title : str, optional
+        Label of the run in the plots (None: no plots).
+    """
+
+    def __init__(self, folder: Path, scenario: Scenario, chunk_rows: int, plot_title=None):
+        from pendulum3d.cosim.results import CsvWriter, Decimated, LogFile, MatWriter
+
+        self.folder, self.scenario, self.plot_title = folder, scenario, plot_title
+        self.csv = CsvWriter(folder / "results.csv")
+        self.mat = MatWriter(folder / "results.mat", chunk_rows)
+        self.plot = Decimated()
+        self.log = LogFile(folder / "fmu.log")
+        self.metrics: RunMetrics | None = None
+        self.order = np.empty(0, dtype=np.intp)
+        self.metric_index: dict[str, int] = {}
+
+    def open(self, names: list[str], rows: int) -> None:
+        ordered = list(column_order(dict.fromkeys(names)))
+        position = {name: j for j, name in enumerate(names)}
+        self.order = np.array([position[name] for name in ordered], dtype=np.intp)
+        for writer in (self.csv, self.mat, self.plot):
+            writer.open(ordered, rows)
+        self.metric_index = {n: j for j, n in enumerate(ordered) if n in METRIC_COLUMNS}
+        self.metrics = RunMetrics(rows, *metric_settings(self.scenario), "camera.psi" in names)
+
+    def write(self, block: np.ndarray) -> None:
+        block = block[:, self.order]  # one copy per block, in the order of the files
+        self.csv.write(block)
+        self.mat.write(block)
+        self.plot.write(block)
+        self.metrics.add({name: block[:, j] for name, j in self.metric_index.items()})
+
+    def close(self) -> None:
+        for writer in (self.csv, self.mat, self.log):
+            writer.close()
+
+    def finish(self, result: MasterResult, plot: bool = True) -> RunResult:
+        """Close the files, write metrics.json and scenario.yaml, draw the plots."""
+        from pendulum3d.cosim.results import mat_blocks, write_metadata
+
+        self.close()
+        try:
+            measured = self.metrics.result()
+        except IncompleteRowsError:  # stopped early: numpy's sums follow the actual count
+            blocks = mat_blocks(self.folder / "results.mat", list(self.metric_index))
+            measured = metrics_of_blocks(
+                blocks,
+                result.rows,
+                *metric_settings(self.scenario),
+                "camera.psi" in self.metric_index,
+            )
+        metrics = metrics_json(
+            self.scenario, measured, result.stop, result.steps, result.wall_time_s,
+            result.profile,
+        )  # fmt: skip
+        write_metadata(self.folder, metrics, self.scenario.document)
+        columns = self.plot.columns()
+        if plot and self.plot_title is not None and columns["time"].size:
             from pendulum3d.cosim.plots import plot_runs
 
-            def plotter(folder):
-                plot_runs([(info.title, columns)], folder, title=scenario.name)
+            plot_runs([(self.plot_title, columns)], self.folder, title=self.scenario.name)
+        return RunResult(
+            self.scenario, columns, metrics, result.stop, None, result.profile, result.log,
+            self.plot.stride,
+        )  # fmt: skip
 
-        write_run(destination, columns, metrics, scenario.document, plotter)
-    return RunResult(
-        scenario, columns, metrics, result.stop, destination, result.profile, result.log
-    )
+
+@contextmanager
+def _interrupts_deferred():
+    """Ctrl-C while the files are finished waits until they are (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: None)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def our_fmus(scenario: Scenario, fmu_dir: Path | str | None = None) -> dict[str, Path]:
     """Our FMUs the scenario uses, built into ``fmu_dir`` if missing or stale."""
     ours = [c.model_identifier for c in scenario.components.values() if c.fmu is None]
     return build_all(fmu_dir, only=ours)
+
+
+def metric_settings(scenario: Scenario) -> tuple[float, float, float]:
+    """``(window_start, theta, gamma)`` of the scenario's metrics."""
+    window_start = scenario.window_start
+    if window_start is None:
+        window_start = default_window_start(scenario.stop_time, scenario.problem)
+    plant = scenario.components["plant"].start_values
+    return window_start, plant.get("theta", 0.0), plant.get("gamma", 0.0)
 
 
 def run_metrics(
@@ -147,7 +329,7 @@ def run_metrics(
     wall_time: float,
     profile: dict[str, float] | None = None,
 ) -> dict:
-    """metrics.json of a run: the stop, the closed-loop metrics and the speed.
+    """metrics.json of a run from its recorded columns (:func:`metrics_json`).
 
     Parameters
     ----------
@@ -163,12 +345,26 @@ def run_metrics(
     profile : dict, optional
         Seconds inside each instance's calls and in the master.
     """
-    window_start = scenario.window_start
-    if window_start is None:
-        window_start = default_window_start(scenario.stop_time, scenario.problem)
+    measured = compute_metrics(columns, *metric_settings(scenario))
+    return metrics_json(scenario, measured, stop, steps, wall_time, profile)
+
+
+def metrics_json(
+    scenario: Scenario,
+    measured: dict,
+    stop: StopInfo | None,
+    steps: int,
+    wall_time: float,
+    profile: dict[str, float] | None = None,
+) -> dict:
+    """metrics.json of a run: the stop, the closed-loop metrics ``measured`` (of
+    :func:`pendulum3d.cosim.metrics.compute_metrics`) and the speed.
+
+    ``stop_reason`` is the kind of stop (``limit``, ``nan``, ``fmu_error``,
+    ``interrupted``, ``aborted``, ``fmu_timeout``; None for a complete run) and
+    ``stop_message`` says what happened.
+    """
     fell = stop is not None and stop.kind == "limit"
-    plant = scenario.components["plant"].start_values
-    theta, gamma = plant.get("theta", 0.0), plant.get("gamma", 0.0)
     simulated = steps * scenario.step
     metrics = {
         "scenario": scenario.name,
@@ -177,10 +373,11 @@ def run_metrics(
         "fell": fell,
         "fall_time_s": stop.time if fell else None,
         "completed": stop is None,
-        "stop_reason": None if stop is None else stop.message,
+        "stop_reason": None if stop is None else stop.kind,
+        "stop_message": None if stop is None else stop.message,
         "simulated_time_s": simulated,
         "steps": steps,
-        **compute_metrics(columns, window_start, theta, gamma),
+        **measured,
         "wall_time_s": wall_time,
         "realtime_factor": simulated / wall_time if wall_time > 0 else math.inf,
     }

@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pytest
 import yaml
-from scipy.io import loadmat
 
 from pendulum3d.cosim.cli import main
 from pendulum3d.cosim.run import run_scenario
@@ -57,10 +56,14 @@ def test_metrics_json_and_resolved_scenario(regulation_run):
 
 
 def test_mat_file_loads_as_structs(regulation_run):
-    content = loadmat(regulation_run / "results.mat", squeeze_me=True, struct_as_record=False)
-    assert content["time"].shape == content["plant"].psi.shape
-    np.testing.assert_allclose(content["plant"].psi[0], np.radians(1.72))
-    assert hasattr(content["controller"], "V_x")
+    """results.mat is a MAT-file v7.3: mat73 (an independent reader) sees the structs."""
+    mat73 = pytest.importorskip("mat73", reason="mat73 reads MAT-file v7.3 (test extra)")
+    content = mat73.loadmat(str(regulation_run / "results.mat"))
+    assert np.shape(content["time"]) == np.shape(content["plant"]["psi"]) == (301,)
+    np.testing.assert_allclose(content["plant"]["psi"][0], np.radians(1.72))
+    assert "V_x" in content["controller"]
+    with open(regulation_run / "results.mat", "rb") as file:
+        assert file.read(19) == b"MATLAB 7.3 MAT-file"
 
 
 def test_plots_are_written_unless_no_plot(regulation_run, tmp_path):

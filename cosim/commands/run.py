@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -14,10 +15,13 @@ def add_parser(subparsers) -> None:
         help="simulate a scenario (results.csv, results.mat, metrics.json, plots)",
         description=(
             "Run the closed loop of a scenario file through the FMUs (built first if missing "
-            "or stale) and write results.csv, results.mat, metrics.json, the resolved "
-            "scenario.yaml and PNG plots into the results folder. A pendulum that falls "
-            "ends the run early with a warning (exit 0); an FMU error, a NaN or Ctrl-C ends "
-            "it with the results so far (exit 1; 130 for Ctrl-C); bad input exits 2."
+            "or stale) and write results.csv, results.mat (MAT-file v7.3), metrics.json, "
+            "fmu.log, the resolved scenario.yaml and PNG plots into the results folder; the "
+            "rows stream to the files as the run goes on. A pendulum that falls ends the run "
+            "early with a warning (exit 0); an FMU error, a NaN or an FMU call beyond "
+            "--call-timeout ends it with the results so far (exit 1); Ctrl-C stops it at the "
+            "next safe point and a second Ctrl-C at once, also inside an FMU call (exit 130); "
+            "bad input, or results that would not fit the disk, exit 2."
         ),
     )
     parser.add_argument(
@@ -38,6 +42,13 @@ def add_parser(subparsers) -> None:
         "--algorithm",
         choices=("gauss-seidel", "jacobi"),
         help="coupling algorithm (default: the scenario's, gauss-seidel)",
+    )
+    parser.add_argument(
+        "--call-timeout",
+        type=float,
+        metavar="S",
+        help="wall-clock limit of one FMI call [s]: a call that takes longer ends the run "
+        "with the results so far (default: the scenario's call_timeout, none)",
     )
     parser.add_argument("--no-plot", action="store_true", help="do not draw the PNG plots")
     parser.add_argument(
@@ -60,6 +71,10 @@ def main(args) -> int:
             stop_time=args.stop_time,
             algorithm=args.algorithm,
         )
+        if args.call_timeout is not None and not (
+            math.isfinite(args.call_timeout) and args.call_timeout > 0
+        ):
+            raise ScenarioError("command line", "--call-timeout", args.call_timeout, "a number > 0")
         if args.out is not None:
             from pendulum3d.cosim.results import check_destination
 
@@ -68,19 +83,34 @@ def main(args) -> int:
         print(f"cosim run: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     bar = ProgressBar(f"{scenario.name}/{scenario.controller_id}")
+
+    def report(result) -> int:
+        bar.close()
+        _print_summary(result)
+        return exit_code(result)
+
     try:
         result = run_scenario(
-            scenario, out_dir=args.out, plot=not args.no_plot, progress=bar, profile=args.profile
+            scenario,
+            out_dir=args.out,
+            plot=not args.no_plot,
+            progress=bar,
+            profile=args.profile,
+            call_timeout=args.call_timeout,
+            report=report,
         )
     except (ScenarioError, OutputError) as error:
         bar.close()
         print(f"cosim run: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    bar.close()
-    _print_summary(result)
+    return report(result)
+
+
+def exit_code(result) -> int:
+    """0 for a complete run or a fallen pendulum, 130 for Ctrl-C, 1 for a failure."""
     if result.stop is None or result.metrics["fell"]:
         return 0
-    return EXIT_INTERRUPTED if result.stop.kind == "interrupted" else EXIT_FAILED
+    return EXIT_INTERRUPTED if result.stop.kind in ("interrupted", "aborted") else EXIT_FAILED
 
 
 def _print_summary(result) -> None:
@@ -90,8 +120,12 @@ def _print_summary(result) -> None:
         f"{m['simulated_time_s']:.3f} s simulated in {m['wall_time_s']:.2f} s "
         f"({m['realtime_factor']:.1f}x real time)"
     )
-    for message in result.log:
-        print(f"  {message.instance}: {message.text.strip()}", file=sys.stderr)
+    lines = result.log.lines()
+    if lines:
+        where = f" (all of them in {result.out_dir}/fmu.log)" if result.out_dir else ""
+        print(f"cosim run: the FMUs logged{where}:", file=sys.stderr)
+        for line in lines:
+            print(f"  {line}", file=sys.stderr)
     if result.stop is not None:
         prefix = "warning" if m["fell"] else "error"
         print(

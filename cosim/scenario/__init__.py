@@ -149,6 +149,7 @@ def load_scenario(
     camera.period = camera_period(camera_values)
 
     window_start = settings.pop("window_start")
+    call_timeout = settings.pop("call_timeout")
     resolved = {**document, **settings}
     resolved["controller"] = {"name": controller_id, **dict(document.get("controller") or {})}
     resolved["controller"]["name"] = controller_id
@@ -157,6 +158,7 @@ def load_scenario(
         description=document.get("description", ""),
         fall_limit=math.radians(settings["fall_limit_deg"]),
         window_start=window_start,
+        call_timeout=call_timeout,
         controller_id=controller_id,
         controller_design=controller_design,
         components=components,
@@ -197,6 +199,9 @@ def _settings(source: str, document: dict, stem: str) -> dict:
         source, "fall_limit_deg", document.get("fall_limit_deg", DEFAULT_FALL_LIMIT_DEG),
         positive=True, maximum=90.0,
     )  # fmt: skip
+    call_timeout = document.get("call_timeout")
+    if call_timeout is not None:
+        call_timeout = number(source, "call_timeout", call_timeout, positive=True)
     window_start = None
     for key, value in mapping(source, "metrics", document.get("metrics", {}) or {}).items():
         if key != "window_start":
@@ -211,6 +216,7 @@ def _settings(source: str, document: dict, stem: str) -> dict:
         "algorithm": algorithm,
         "fall_limit_deg": fall_limit_deg,
         "window_start": window_start,
+        "call_timeout": call_timeout,
     }
 
 

@@ -39,6 +39,7 @@ TOP_LEVEL = (
     "seed",
     "algorithm",
     "fall_limit_deg",
+    "call_timeout",
     "metrics",
     *INSTANCES,
 )
@@ -102,6 +103,8 @@ class Scenario:
     controller_design: dict[str, Any]
     components: dict[str, Component]
     document: dict[str, Any]
+    #: Wall-clock limit of one FMI call [s] (``call_timeout``), None for none.
+    call_timeout: float | None = None
 
     @property
     def problem(self) -> str:
