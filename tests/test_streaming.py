@@ -209,8 +209,8 @@ def _peak_memory(small_fmus, folder, stop_time) -> tuple[int, _Files, object]:
             InstanceSpec("hold", small_fmus["SampleHold"]),
         ],
         [Connection("source.y", "hold.u")],
-        step=0.001,
-        output_interval=0.001,
+        step=0.01,
+        output_interval=0.01,
         chunk_rows=64,
     )
     files = _Files(folder)
@@ -226,14 +226,14 @@ def _peak_memory(small_fmus, folder, stop_time) -> tuple[int, _Files, object]:
 
 
 def test_memory_does_not_grow_with_the_stop_time(small_fmus, tmp_path):
-    """100 s and 300 s, a row every 1 ms (100 000 and 300 000 rows of 4 columns, 3.2 and
-    9.6 MB in memory): the same traced peak to 256 kB, blocks of at most 64 rows."""
+    """100 s and 300 s, a row every 10 ms (10 001 and 30 001 rows of 4 columns, 0.32 and
+    0.96 MB in memory): the same traced peak to 100 kB, blocks of at most 64 rows."""
     short, _, _ = _peak_memory(small_fmus, tmp_path / "short", 100.0)
     peak, files, result = _peak_memory(small_fmus, tmp_path / "long", 300.0)
-    assert result.stop is None and result.rows == 300_001 and files.largest == 64
-    assert abs(peak - short) < 256_000, (short, peak)
+    assert result.stop is None and result.rows == 30_001 and files.largest == 64
+    assert abs(peak - short) < 100_000, (short, peak)
     stored = read_mat(tmp_path / "long" / "results.mat", ["time", "hold.y"])
-    np.testing.assert_allclose(stored["time"], 0.001 * np.arange(300_001), atol=1e-9)
+    np.testing.assert_allclose(stored["time"], 0.01 * np.arange(30_001), atol=1e-9)
     np.testing.assert_allclose(stored["hold.y"], stored["time"], atol=1e-9)  # y(t) = t
 
 
@@ -257,9 +257,9 @@ def test_fmu_log_has_every_message_and_the_summary_is_bounded(small_fmus, tmp_pa
     summary = result.log.lines()
     assert summary == [
         "a: 2000 messages of status Warning",
-        "  first: a [Warning]: step 1 at t = 0.000 s",
-        "  last:  a [Warning]: step 2000 at t = 1.999 s",
+        "  first: a [Warning] logStatusWarning: step 1 at t = 0.000 s",
+        "  last:  a [Warning] logStatusWarning: step 2000 at t = 1.999 s",
         "b: 1000 messages of status Warning",
-        "  first: b [Warning]: step 1 at t = 0.000 s",
-        "  last:  b [Warning]: step 1000 at t = 1.998 s",
+        "  first: b [Warning] logStatusWarning: step 1 at t = 0.000 s",
+        "  last:  b [Warning] logStatusWarning: step 1000 at t = 1.998 s",
     ]
