@@ -182,11 +182,15 @@ def on_nanosecond_grid(time: float) -> float:
 def _guarded(do_step):
     """Wrap a slave's ``do_step`` so that no Python exception reaches pythonfmu's binary.
 
-    pythonfmu turns an exception into fmi2Fatal but leaves a dangling reference behind that
-    crashes the importing process at a later garbage collection (seen with pythonfmu 0.7).
-    The wrapper logs the exception as an fmi2Error message and reports failure instead.
-    It also puts the communication point and step size on the nanosecond grid
-    (:func:`on_nanosecond_grid`).
+    pythonfmu 0.7 maps what ``do_step`` returns to fmi2OK (true) or fmi2Discard (false)
+    and nothing else; an exception that escapes becomes fmi2Fatal only after the binary has
+    released the slave's Python objects, which crashes the importing process at a later
+    call or garbage collection.  fmi2Error, which FMI 2.0 (2.1.3) gives for a step that
+    failed (fmi2Discard says a step may be retried), is out of a Python slave's reach.  So
+    the wrapper logs the exception with status fmi2Error, returns false (fmi2Discard), and
+    refuses every later step of the instance the same way: an importer that retries, as
+    fmi2Discard allows, gets no result computed from a broken state.  It also puts the
+    communication point and step size on the nanosecond grid (:func:`on_nanosecond_grid`).
     """
 
     def guarded_do_step(self, current_time: float, step_size: float) -> bool:
@@ -200,6 +204,17 @@ def _guarded(do_step):
                 f"doStep at t = {current_time:.6g} s failed: {type(error).__name__}: {error}",
                 Fmi2Status.error,
             )
+            failed_at = current_time
+
+            def refuse(current_time: float, step_size: float) -> bool:
+                self.log(
+                    f"doStep at t = {current_time:.6g} s refused: the step at "
+                    f"t = {failed_at:.6g} s failed",
+                    Fmi2Status.error,
+                )
+                return False
+
+            self.do_step = refuse  # an instance attribute: pythonfmu calls it from now on
             return False
 
     guarded_do_step.__wrapped__ = do_step

@@ -65,3 +65,28 @@ def test_bad_calls_raise(slave):
     with pytest.raises(KeyError, match="value reference"):
         instance.set_real([vr["mode"]], [1.0])  # a String is not a Real
     assert (instance.u, instance.w) == (1.5, -2.0)
+
+
+class Failing(ModelSlave):
+    variables = (Variable("y", "output", 0.0, "1", "steps taken"),)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if current_time >= 0.002:
+            raise ZeroDivisionError("division by zero")
+        self.y += 1.0
+        return True
+
+
+def test_a_step_that_raises_fails_and_so_does_every_later_one():
+    """pythonfmu maps False to fmi2Discard (its only failure a Python slave can return):
+    the exception is logged as fmi2Error and the instance takes no further step."""
+    instance = Failing(instance_name="failing")
+    assert instance.do_step(0.0, 0.001) and instance.do_step(0.001, 0.001)
+    assert instance.do_step(0.002, 0.001) is False
+    assert instance.do_step(0.003, 0.001) is False  # a retry, as fmi2Discard allows
+    assert instance.y == 2.0
+    messages = [(m.status, m.msg) for m in instance.log_queue]
+    assert messages == [
+        (3, "doStep at t = 0.002 s failed: ZeroDivisionError: division by zero"),
+        (3, "doStep at t = 0.003 s refused: the step at t = 0.002 s failed"),
+    ]
