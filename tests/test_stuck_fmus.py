@@ -165,3 +165,18 @@ def test_call_timeout_from_the_scenario(tmp_path, stuck_python):
     assert completed.returncode == 1, completed.stderr
     assert yaml.safe_load((out / "scenario.yaml").read_text())["call_timeout"] == 1.0
     assert json.loads((out / "metrics.json").read_text())["stop_reason"] == "fmu_timeout"
+
+
+@pytest.mark.parametrize("value", [0, -1.0, "soon", float("inf")])
+def test_bad_call_timeout_is_one_line_exit_2(tmp_path, capsys, value):
+    from pendulum3d.cosim.cli import main
+
+    document = yaml.safe_load((SCENARIOS / "regulation.yaml").read_text())
+    document["call_timeout"] = value
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(document))
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "\n" not in error and f"{path}: call_timeout: {value!r} is not allowed: " in error
+    assert main(["run", str(SCENARIOS / "regulation.yaml"), "--call-timeout", "0"]) == 2
+    assert "--call-timeout: 0.0 is not allowed: a number > 0" in capsys.readouterr().err
