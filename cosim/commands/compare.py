@@ -62,7 +62,7 @@ def main(args) -> int:
     print(f"{scenario.name}: {len(runs)} controllers in {time.perf_counter() - started:.1f} s")
     print(format_table(runs))
     for run in runs:
-        if run.metrics["stop_reason"]:
-            print(f"  {run.controller}: {run.metrics['stop_reason']}", file=sys.stderr)
+        if run.metrics["stop_message"]:
+            print(f"  {run.controller}: {run.metrics['stop_message']}", file=sys.stderr)
     print(f"results in {out}/")
     return 0
