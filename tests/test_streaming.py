@@ -6,6 +6,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import subprocess
+import sys
 import tracemalloc
 
 import numpy as np
@@ -263,3 +265,36 @@ def test_fmu_log_has_every_message_and_the_summary_is_bounded(small_fmus, tmp_pa
         "  first: b [Warning] logStatusWarning: step 1 at t = 0.000 s",
         "  last:  b [Warning] logStatusWarning: step 1000 at t = 1.998 s",
     ]
+
+
+_MAT_RSS = """
+import os, sys
+import numpy as np
+from pendulum3d.cosim.results import MatWriter
+
+def rss_mb():
+    with open(f"/proc/{os.getpid()}/status") as status:
+        return next(int(l.split()[1]) for l in status if l.startswith("VmRSS")) / 1024
+
+writer = MatWriter(sys.argv[1])
+writer.open(["time"] + [f"plant.v{j}" for j in range(30)], 300_000)
+block = np.random.default_rng(0).standard_normal((4096, 31))
+writer.write(block)
+before = rss_mb()
+for _ in range(72):
+    writer.write(block)
+print(rss_mb() - before)
+writer.close()
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/<pid>/status")
+def test_results_mat_writer_does_not_keep_what_it_wrote(tmp_path):
+    """300 000 rows x 31 columns (74 MB) through MatWriter: the process grows by far less
+    (HDF5's default chunk cache kept every byte: +74 MB)."""
+    completed = subprocess.run(
+        [sys.executable, "-c", _MAT_RSS, str(tmp_path / "r.mat")],
+        capture_output=True, text=True, check=True, timeout=300,
+    )  # fmt: skip
+    assert float(completed.stdout) < 16.0, completed.stdout
+    assert read_mat(tmp_path / "r.mat", ["time"])["time"].shape == (73 * 4096,)
