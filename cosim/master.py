@@ -111,7 +111,7 @@ class Limit:
 class StopInfo:
     """Why and when a run ended early."""
 
-    kind: str  # "limit", "nan", "fmu_error", "interrupted", "aborted", "fmu_timeout"
+    kind: str  # limit, nan, fmu_error, interrupted, aborted, fmu_timeout, output_error
     time: float
     message: str
 
@@ -659,10 +659,16 @@ class Master:
         except KeyboardInterrupt:
             t_stop = start_time + steps_done * h
             stop = StopInfo("interrupted", t_stop, f"interrupted (Ctrl-C) at t = {t_stop:.3f} s")
+        except OSError as error:  # the sink could not write (a full disk)
+            stop = StopInfo(
+                "output_error", calls.time, f"writing the results failed at t = "
+                f"{calls.time:.3f} s: {error}",
+            )  # fmt: skip
         finally:
             watchdog.stop()
             interrupt.restore()
-        recorder.flush()
+        if stop is None or stop.kind != "output_error":
+            recorder.flush()
         wall_time = wall_clock.perf_counter() - started - recorder.sink_seconds
         return result(stop, steps_done, wall_time)
 

@@ -361,7 +361,8 @@ def metrics_json(
     :func:`pendulum3d.cosim.metrics.compute_metrics`) and the speed.
 
     ``stop_reason`` is the kind of stop (``limit``, ``nan``, ``fmu_error``,
-    ``interrupted``, ``aborted``, ``fmu_timeout``; None for a complete run) and
+    ``interrupted``, ``aborted``, ``fmu_timeout``, ``output_error``; None for a complete
+    run) and
     ``stop_message`` says what happened.
     """
     fell = stop is not None and stop.kind == "limit"

@@ -298,3 +298,24 @@ def test_results_mat_writer_does_not_keep_what_it_wrote(tmp_path):
     )  # fmt: skip
     assert float(completed.stdout) < 16.0, completed.stdout
     assert read_mat(tmp_path / "r.mat", ["time"])["time"].shape == (73 * 4096,)
+
+
+def test_a_sink_that_cannot_write_stops_the_run_cleanly(small_fmus):
+    """A full disk mid-run: the run stops with what the FMUs computed, naming the error."""
+
+    class FullDisk:
+        def open(self, names, rows):
+            self.blocks = 0
+
+        def write(self, block):
+            self.blocks += 1
+            if self.blocks == 3:
+                raise OSError(28, "No space left on device")
+
+    master = Master(
+        [InstanceSpec("source", small_fmus["RampSource"])], [], step=0.01, chunk_rows=10
+    )
+    result = master.run(10.0, sink=FullDisk())
+    assert result.stop.kind == "output_error"
+    assert result.stop.time == pytest.approx(0.29)  # the 30th row filled the third block
+    assert "No space left on device" in result.stop.message and result.rows == 20
