@@ -24,15 +24,7 @@ import numpy as np
 
 from pendulum3d.controllers.registry import CONTROLLERS
 from pendulum3d.cosim.build import build_all
-from pendulum3d.cosim.master import (
-    CHUNK_ROWS,
-    EXIT_ABORTED,
-    EXIT_TIMEOUT,
-    Master,
-    MasterResult,
-    StopInfo,
-    output_names,
-)
+from pendulum3d.cosim.master import CHUNK_ROWS, Master, MasterResult, StopInfo, output_names
 from pendulum3d.cosim.metrics import (
     IncompleteRowsError,
     RunMetrics,
@@ -47,6 +39,7 @@ from pendulum3d.cosim.system import (
     fall_limits,
     instances_in_order,
 )
+from pendulum3d.cosim.watchdog import EXIT_ABORTED, EXIT_TIMEOUT
 
 #: The columns the metrics read.
 METRIC_COLUMNS = (
