@@ -17,8 +17,9 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NoReturn
 
@@ -42,10 +43,13 @@ FMI2_WARNING = 1
 #: Nanoseconds per second: the clock of integer-time importers (OSP libcosim).
 NANOSECONDS = 1_000_000_000
 
-#: fmi2DoStep(component, communication point, step size, noSetFMUStatePriorToCurrentPoint)
-_DO_STEP = ctypes.PYFUNCTYPE(
-    ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int
-)
+#: fmi2DoStep(component, communication point, step size, noSetFMUStatePriorToCurrentPoint),
+#: called holding the GIL (pythonfmu binaries) or releasing it (every other binary).
+_DO_STEP_ARGUMENTS = (ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+_DO_STEP_HOLDING_GIL = ctypes.PYFUNCTYPE(*_DO_STEP_ARGUMENTS)
+_DO_STEP = ctypes.CFUNCTYPE(*_DO_STEP_ARGUMENTS)
+#: How pythonfmu names itself in a model description's generationTool.
+PYTHONFMU_TOOL = "PythonFMU"
 
 RealArray = ctypes.c_double
 ReferenceArray = ctypes.c_uint
@@ -79,10 +83,9 @@ class FmuError(RuntimeError):
 
     def __init__(self, instance: str, call: str, status: int, time: float | None = None):
         self.instance, self.call, self.status, self.time = instance, call, status, time
-        name = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
         at = "" if time is None else f" at t = {time:.6g} s"
         version = "fmi3" if call.startswith("fmi3") else "fmi2"
-        super().__init__(f"{instance}: {call} returned {version}{name}{at}")
+        super().__init__(f"{instance}: {call} returned {version}{status_name(status)}{at}")
 
 
 class UnsupportedFmuError(ValueError):
@@ -97,6 +100,69 @@ class LogMessage:
     status: int
     category: str
     text: str
+
+    def line(self) -> str:
+        """The message as one line of ``fmu.log``: ``instance [status] category: text``."""
+        text = " ".join(self.text.split())
+        category = f" {self.category}" if self.category else ""
+        return f"{self.instance} [{status_name(self.status)}]{category}: {text}"
+
+
+def status_name(status: int) -> str:
+    """``OK``, ``Warning``, ... for an fmi2Status."""
+    return STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+
+
+#: Messages a :class:`LogSummary` keeps as they are (the rest only counted).
+KEPT_MESSAGES = 1000
+
+
+@dataclass
+class LogSummary:
+    """What the FMUs logged, in bounded memory: counts, first and last message per
+    instance and status, and the last message of status warning or worse per instance.
+
+    Thread-safe: the watchdog of a stuck run reads it while an FMU may still log.
+    """
+
+    counts: dict[tuple[str, int], int] = field(default_factory=dict)
+    first: dict[tuple[str, int], LogMessage] = field(default_factory=dict)
+    last: dict[tuple[str, int], LogMessage] = field(default_factory=dict)
+    last_problem: dict[str, LogMessage] = field(default_factory=dict)
+    #: The first :data:`KEPT_MESSAGES` messages themselves, in order (iterating the
+    #: summary yields them): enough for a short run's report, bounded for a long one.
+    kept: list[LogMessage] = field(default_factory=list)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def add(self, message: LogMessage) -> None:
+        key = (message.instance, message.status)
+        with self._lock:
+            self.counts[key] = self.counts.get(key, 0) + 1
+            self.first.setdefault(key, message)
+            self.last[key] = message
+            if message.status >= FMI2_WARNING:
+                self.last_problem[message.instance] = message
+            if len(self.kept) < KEPT_MESSAGES:
+                self.kept.append(message)
+
+    def __iter__(self):
+        with self._lock:
+            return iter(list(self.kept))
+
+    def lines(self, minimum_status: int = 1) -> list[str]:
+        """At most three lines per instance and status of at least ``minimum_status``
+        (default: warnings and worse): the count, the first and the last message."""
+        with self._lock:
+            keys = sorted(k for k in self.counts if k[1] >= minimum_status)
+            out = []
+            for key in keys:
+                count, first, last = self.counts[key], self.first[key], self.last[key]
+                plural = "s" * (count != 1)
+                out.append(f"{key[0]}: {count} message{plural} of status {status_name(key[1])}")
+                out.append(f"  first: {first.line()}")
+                if count > 1:
+                    out.append(f"  last:  {last.line()}")
+            return out
 
 
 #: componentEnvironment -> the FmuInstance that passed it to fmi2Instantiate.
@@ -174,16 +240,23 @@ class FmuInstance:
         )
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self.component = self.fmu.component
-        # The hot-path functions, through a PyDLL handle of the same library: the GIL stays
-        # held, so a pythonfmu binary's PyGILState_Ensure costs nothing instead of handing
-        # the GIL over and back (2.4 us less per macro step, docs/performance.md).  The
-        # caller passes ready ctypes arguments (component_pointer, a c_size_t count, the
-        # arrays) to get/set, which therefore need no argtypes; doStep converts its doubles.
-        library = self._library = ctypes.PyDLL(self.fmu.dll._name)
+        # The hot-path functions, through a PyDLL handle of the same library for a
+        # pythonfmu binary: the GIL stays held, so its PyGILState_Ensure costs nothing
+        # instead of handing the GIL over and back (2.4 us less per macro step,
+        # docs/performance.md).  Any other binary is called through a CDLL handle, which
+        # releases the GIL: a native FMU that never returns leaves the watchdog thread
+        # of the master free to act.  The caller passes ready ctypes arguments
+        # (component_pointer, a c_size_t count, the arrays) to get/set, which therefore
+        # need no argtypes; doStep converts its doubles.
+        tool = self.model_description.generationTool or ""
+        self.holds_gil = tool.startswith(PYTHONFMU_TOOL)
+        loader = ctypes.PyDLL if self.holds_gil else ctypes.CDLL
+        library = self._library = loader(self.fmu.dll._name)
         self.component_pointer = ctypes.c_void_p(self.component)
         self.get_real_function = self._function("fmi2GetReal")
         self.set_real_function = self._function("fmi2SetReal")
-        self.do_step_function = _DO_STEP(("fmi2DoStep", library))
+        prototype = _DO_STEP_HOLDING_GIL if self.holds_gil else _DO_STEP
+        self.do_step_function = prototype(("fmi2DoStep", library))
 
     def on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
         """Hand one message of this instance to ``log``."""
@@ -203,34 +276,44 @@ class FmuInstance:
         """The ctypes element type of ``variable``'s values."""
         return _FMI2_ACCESS[variable.type][2]
 
-    def reader(self, fmi_type: str, references: ctypes.Array, values: ctypes.Array):
-        """``read(t)``: the variables ``references`` of ``fmi_type`` into ``values``."""
+    def reader(self, fmi_type: str, references: ctypes.Array, values: ctypes.Array, calls):
+        """``read(t)``: the variables ``references`` of ``fmi_type`` into ``values``.
+
+        Each call notes itself in ``calls`` (a :class:`pendulum3d.cosim.watchdog.CallRecord`)
+        first, so that the watchdog can say where a run is stuck.
+        """
         get_name = _FMI2_ACCESS[fmi_type][0]
         get, component, name = self._function(get_name), self.component_pointer, self.name
         size = ctypes.c_size_t(len(references))
+        label = (name, get_name)
 
         def read(t):
+            calls.call = label
             status = get(component, references, size, values)
             if status > FMI2_WARNING:
                 raise FmuError(name, get_name, status, t)
 
         return read
 
-    def stepper(self, inputs: list[tuple[str, ctypes.Array, ctypes.Array]], period: float):
+    def stepper(self, inputs: list[tuple[str, ctypes.Array, ctypes.Array]], period: float, calls):
         """``set_and_step(t)``: set ``inputs`` (type, references, values) and
-        ``fmi2DoStep(t, period)``."""
+        ``fmi2DoStep(t, period)``, each call noted in ``calls`` first (as :meth:`reader`)."""
         component, name, do_step = self.component_pointer, self.name, self.do_step_function
+        step_label = (name, "fmi2DoStep")
         if len(inputs) <= 1 and all(fmi_type == "Real" for fmi_type, _, _ in inputs):
             # the loop of our FMUs: one fmi2SetReal and the step in one call
             set_real, n_inputs = self.set_real_function, len(inputs[0][1]) if inputs else 0
             in_references, in_values = inputs[0][1:] if inputs else (None, None)
             size = ctypes.c_size_t(n_inputs)
+            set_label = (name, "fmi2SetReal")
 
             def set_and_step(t):
                 if n_inputs:
+                    calls.call = set_label
                     status = set_real(component, in_references, size, in_values)
                     if status > FMI2_WARNING:
                         raise FmuError(name, "fmi2SetReal", status, t)
+                calls.call = step_label
                 status = do_step(component, t, period, 1)
                 if status > FMI2_WARNING:
                     raise FmuError(name, "fmi2DoStep", status, t)
@@ -238,15 +321,17 @@ class FmuInstance:
             return set_and_step
         setters = tuple(
             (self._function(_FMI2_ACCESS[fmi_type][1]), _FMI2_ACCESS[fmi_type][1], references,
-             ctypes.c_size_t(len(references)), values)
+             ctypes.c_size_t(len(references)), values, (name, _FMI2_ACCESS[fmi_type][1]))
             for fmi_type, references, values in inputs
         )  # fmt: skip
 
         def set_all_and_step(t):
-            for setter, call, references, size, values in setters:
+            for setter, call, references, size, values, label in setters:
+                calls.call = label
                 status = setter(component, references, size, values)
                 if status > FMI2_WARNING:
                     raise FmuError(name, call, status, t)
+            calls.call = step_label
             status = do_step(component, t, period, 1)
             if status > FMI2_WARNING:
                 raise FmuError(name, "fmi2DoStep", status, t)
@@ -319,6 +404,11 @@ class FmuInstance:
         except Exception:  # noqa: BLE001
             pass
         _LOG_SINKS.pop(self._environment, None)
+        self.remove_files()
+
+    def remove_files(self) -> None:
+        """Remove the extracted files (also of an instance stuck in a call: the loaded
+        binary stays mapped)."""
         shutil.rmtree(self._unzip_dir, ignore_errors=True)
 
 
@@ -397,37 +487,44 @@ class Fmu3Instance:
     def _call_name(direction: str, fmi_type: str) -> str:
         return f"fmi3{direction}{'Int64' if fmi_type == 'Enumeration' else fmi_type}"
 
-    def reader(self, fmi_type: str, references: ctypes.Array, values: ctypes.Array):
-        """``read(t)``: the variables ``references`` of ``fmi_type`` into ``values``."""
+    def reader(self, fmi_type: str, references: ctypes.Array, values: ctypes.Array, calls):
+        """``read(t)``: the variables ``references`` of ``fmi_type`` into ``values``, the
+        call noted in ``calls`` first."""
         call = self._call_name("Get", fmi_type)
         get, component, name = self._function(call), self.component_pointer, self.name
         size = ctypes.c_size_t(len(references))
+        label = (name, call)
 
         def read(t):
+            calls.call = label
             status = get(component, references, size, values, size)
             if status > FMI2_WARNING:
                 raise FmuError(name, call, status, t)
 
         return read
 
-    def stepper(self, inputs: list[tuple[str, ctypes.Array, ctypes.Array]], period: float):
+    def stepper(self, inputs: list[tuple[str, ctypes.Array, ctypes.Array]], period: float, calls):
         """``set_and_step(t)``: set ``inputs`` (type, references, values) and
-        ``fmi3DoStep(t, period)``."""
+        ``fmi3DoStep(t, period)``, each call noted in ``calls`` first."""
         component, name, do_step = self.component_pointer, self.name, self.do_step_function
         setters = tuple(
             (self._function(self._call_name("Set", fmi_type)), self._call_name("Set", fmi_type),
-             references, ctypes.c_size_t(len(references)), values)
+             references, ctypes.c_size_t(len(references)), values,
+             (name, self._call_name("Set", fmi_type)))
             for fmi_type, references, values in inputs
         )  # fmt: skip
+        step_label = (name, "fmi3DoStep")
         event, terminate, early = self._flags
         flags = (ctypes.byref(event), ctypes.byref(terminate), ctypes.byref(early))
         last_time = ctypes.byref(self._last_time)
 
         def set_and_step(t):
-            for setter, call, references, size, values in setters:
+            for setter, call, references, size, values, label in setters:
+                calls.call = label
                 status = setter(component, references, size, values, size)
                 if status > FMI2_WARNING:
                     raise FmuError(name, call, status, t)
+            calls.call = step_label
             status = do_step(component, t, period, True, *flags, last_time)
             if status > FMI2_WARNING:
                 raise FmuError(name, "fmi3DoStep", status, t)

@@ -32,10 +32,12 @@ from __future__ import annotations
 import ctypes
 import math
 import signal
+import threading
 import time as wall_clock
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import fmpy
 import numpy as np
@@ -47,12 +49,14 @@ from pendulum3d.cosim.fmi import (
     FmuError,
     FmuInstance,
     LogMessage,
+    LogSummary,
     RealArray,
     ReferenceArray,
     check_supported,
     real_array,
     reference_array,
 )
+from pendulum3d.cosim.watchdog import CallRecord, Watchdog
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 #: What to do with a cycle of direct feedthrough: run it with a one-step delay on the
@@ -62,6 +66,10 @@ LOOP_POLICIES = ("delay", "refuse")
 _FAST_KIND = "Float64"
 #: Category of the master's own messages in :attr:`MasterResult.log`.
 MASTER_CATEGORY = "cosim"
+
+
+#: Rows the recorder holds before it hands them to its sink.
+CHUNK_ROWS = 4096
 
 
 class SystemDefinitionError(ValueError):
@@ -116,9 +124,37 @@ class Limit:
 class StopInfo:
     """Why and when a run ended early."""
 
-    kind: str  # "limit", "nan", "fmu_error", "interrupted"
+    kind: str  # limit, nan, fmu_error, interrupted, aborted, fmu_timeout, output_error
     time: float
     message: str
+
+
+class RowSink(Protocol):
+    """Where the recorder hands its rows, a block at a time (files, metrics, plots)."""
+
+    def open(self, names: list[str], rows: int) -> None:
+        """Before the first block: the column names and how many rows a complete run has."""
+
+    def write(self, block: np.ndarray) -> None:
+        """The next rows, shape (n, len(names)); the array is reused after the call."""
+
+
+class ColumnCollector:
+    """A :class:`RowSink` that keeps every row in memory (:attr:`MasterResult.columns`)."""
+
+    def __init__(self):
+        self.names: list[str] = []
+        self.blocks: list[np.ndarray] = []
+
+    def open(self, names: list[str], rows: int) -> None:
+        self.names, self.blocks = list(names), []
+
+    def write(self, block: np.ndarray) -> None:
+        self.blocks.append(block.copy())
+
+    def columns(self) -> dict[str, np.ndarray]:
+        table = np.concatenate(self.blocks) if self.blocks else np.empty((0, len(self.names)))
+        return {name: table[:, j].copy() for j, name in enumerate(self.names)}
 
 
 @dataclass
@@ -128,7 +164,8 @@ class MasterResult:
     Attributes
     ----------
     columns : dict
-        ``"time"`` and ``"instance.variable"`` -> 1-D array, one entry per recorded instant.
+        ``"time"`` and ``"instance.variable"`` -> 1-D array, one entry per recorded instant;
+        empty when the rows went to a sink of the caller's.
     stop : StopInfo or None
         Set when the run ended before the stop time.
     wall_time_s : float
@@ -140,8 +177,10 @@ class MasterResult:
     profile : dict or None
         With ``profile=True``: seconds spent inside each instance's FMI calls and in the
         master (the rest of the loop).
-    log : list of LogMessage
-        What the FMUs logged with status warning or worse.
+    log : LogSummary
+        What the FMUs logged: counts, first and last message per instance and status.
+    rows : int
+        Rows recorded.
     """
 
     columns: dict[str, np.ndarray]
@@ -150,7 +189,8 @@ class MasterResult:
     simulated_time_s: float
     steps: int
     profile: dict[str, float] | None = None
-    log: list[LogMessage] = field(default_factory=list)
+    log: LogSummary = field(default_factory=LogSummary)
+    rows: int = 0
 
 
 class StopSimulation(Exception):  # noqa: N818 - a stop, not an error
@@ -210,7 +250,7 @@ class _Instance:
         "name", "fmu", "every", "outputs", "connected", "inputs", "copy_plan", "typed_plan",
         "output_order", "out_values", "in_values", "typed_outputs", "typed_inputs",
         "input_slots", "output_slots", "publish", "read_unconnected", "_read_everything",
-        "copy_inputs", "set_and_step",
+        "copy_inputs", "set_and_step", "calls",
     )  # fmt: skip
 
     def __init__(self, spec: InstanceSpec, fmu: FmuInstance, every: int):
@@ -229,14 +269,16 @@ class _Instance:
         """The kind of value (:data:`pendulum3d.cosim.fmi.KINDS`) of ``variable``."""
         return KINDS[self.fmu.variables[variable].type]
 
-    def prepare(self, step: float) -> None:
+    def prepare(self, step: float, calls: CallRecord) -> None:
         """Lay out the arrays and build the FMI calls, once ``connected`` and ``inputs``
-        are known (the copy plan, which needs every source's layout, comes after).
+        are known (the copy plan, which needs every source's layout, comes after); each
+        call notes itself in ``calls``.
 
         Real (Float64) values live in ``out_values`` and ``in_values``; values of other
         kinds in arrays of their own type per FMI type (``typed_outputs``,
         ``typed_inputs``), mirrored into ``out_values`` for recording.
         """
+        self.calls = calls
         fmu = self.fmu
         fast = [n for n in self.outputs if self.kind(n) == _FAST_KIND]
         connected = [n for n in self.connected if self.kind(n) == _FAST_KIND]
@@ -275,7 +317,7 @@ class _Instance:
             )
             if names
         ]  # fmt: skip
-        self.set_and_step = fmu.stepper(inputs, self.every * step)
+        self.set_and_step = fmu.stepper(inputs, self.every * step, calls)
 
     def _fast_type(self) -> str:
         return "Float64" if self.fmu.model_description.fmiVersion == "3.0" else "Real"
@@ -302,7 +344,11 @@ class _Instance:
             return None
         out_values = self.out_values
         parts = tuple(
-            (self.fmu.reader(fmi_type, references, values), values, tuple(enumerate(positions)))
+            (
+                self.fmu.reader(fmi_type, references, values, self.calls),
+                values,
+                tuple(enumerate(positions)),
+            )
             for fmi_type, _, references, values, positions in self.typed_outputs
         )
 
@@ -341,7 +387,7 @@ class _Instance:
         values = (RealArray * (last - first)).from_buffer(
             self.out_values, first * ctypes.sizeof(RealArray)
         )
-        return self.fmu.reader(self._fast_type(), references, values)
+        return self.fmu.reader(self._fast_type(), references, values, self.calls)
 
     def copier(self):
         """``copy_inputs()`` following the complete ``copy_plan`` (and ``typed_plan``)."""
@@ -371,10 +417,19 @@ class _Instance:
 class _Recorder:
     """The recorded rows: every output of every instance at each recording instant.
 
+    Rows collect in a buffer of ``chunk_rows`` and go to the sink a block at a time
+    (columns in each instance's declared order), so memory does not grow with the run.
     Also the place where a run is stopped for a non-finite value or a broken limit.
     """
 
-    def __init__(self, instances: list[_Instance], n_rows: int, limits: Sequence[Limit]):
+    def __init__(
+        self,
+        instances: list[_Instance],
+        chunk_rows: int,
+        limits: Sequence[Limit],
+        sink: RowSink,
+        rows: int,
+    ):
         self.names = ["time"]
         self.slices = []
         for instance in instances:
@@ -382,22 +437,37 @@ class _Recorder:
             self.names += [f"{instance.name}.{n}" for n in instance.output_order]
             view = np.frombuffer(instance.out_values, dtype=np.float64)
             self.slices.append((first, len(self.names), view))
-        self.rows = np.full((n_rows, len(self.names)), np.nan)
-        self.count = 0
+        self.rows = np.full((chunk_rows, len(self.names)), np.nan)
+        self.count = 0  # rows in the buffer
+        self.handed = 0  # rows given to the sink
+        self.sink_seconds = 0.0  # wall time inside the sink
         self.limits = [(self.names.index(limit.column), limit) for limit in limits]
         self.unconnected_reads = [
             i.read_unconnected for i in instances if i.read_unconnected is not None
         ]
+        index = {name: j for j, name in enumerate(self.names)}
+        self.ordered = ["time"] + [f"{i.name}.{o}" for i in instances for o in i.outputs]
+        self.order = np.array([index[name] for name in self.ordered], dtype=np.intp)
+        self.block = np.empty_like(self.rows)
+        #: Held while a row is stored or rows go to the sink: the watchdog of a stuck run
+        #: takes it for good before it writes what was recorded.
+        self.lock = threading.Lock()
+        self.sink = sink
+        self.calls: CallRecord | None = None
+        sink.open(self.ordered, rows)
 
     def record(self, t: float) -> None:
         """Store the outputs at ``t``; StopSimulation on NaN or a broken limit."""
         for read in self.unconnected_reads:
             read(t)
-        values = self.rows[self.count]
-        values[0] = t
-        for first, last, view in self.slices:
-            values[first:last] = view
-        self.count += 1
+        with self.lock:
+            values = self.rows[self.count]
+            values[0] = t
+            for first, last, view in self.slices:
+                values[first:last] = view
+            self.count += 1
+            if self.count == len(self.rows):
+                self._flush()
         if not np.isfinite(values).all():
             bad = [self.names[j] for j in np.flatnonzero(~np.isfinite(values))]
             raise StopSimulation(
@@ -413,12 +483,23 @@ class _Recorder:
                     )
                 )
 
-    def columns(self, instances: list[_Instance]) -> dict[str, np.ndarray]:
-        """The recorded columns, each instance's outputs in their declared order."""
-        used = self.rows[: self.count]
-        index = {name: j for j, name in enumerate(self.names)}
-        ordered = ["time"] + [f"{i.name}.{output}" for i in instances for output in i.outputs]
-        return {name: used[:, index[name]].copy() for name in ordered}
+    def flush(self) -> None:
+        """Hand the buffered rows to the sink."""
+        with self.lock:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self.count:
+            return
+        if self.calls is not None:
+            self.calls.call = None  # no FMU call while the sink writes
+        began = wall_clock.perf_counter()
+        block = self.block[: self.count]
+        np.take(self.rows[: self.count], self.order, axis=1, out=block)
+        self.sink.write(block)
+        self.handed += self.count
+        self.count = 0
+        self.sink_seconds += wall_clock.perf_counter() - began
 
 
 class Master:
@@ -443,6 +524,13 @@ class Master:
     algebraic_loops : {"delay", "refuse"}
         A cycle of direct feedthrough runs with a one-macro-step delay on the connection
         that closes it, reported (``delay``), or :class:`SystemDefinitionError`.
+    chunk_rows : int
+        Rows the recorder buffers before it hands them to the sink.
+    call_timeout : float, optional
+        Wall-clock limit of one FMI call in the loop [s]: a call that takes longer ends
+        the run as a second Ctrl-C does (what was recorded is handed to ``on_abort`` of
+        :meth:`run`, then the process exits with code 1): a call that never returns
+        cannot be taken back.
     """
 
     def __init__(
@@ -455,6 +543,8 @@ class Master:
         limits: Sequence[Limit] = (),
         log: Callable[[LogMessage], None] | None = None,
         algebraic_loops: str = "delay",
+        chunk_rows: int = CHUNK_ROWS,
+        call_timeout: float | None = None,
     ):
         if algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm {algorithm!r}: allowed {', '.join(ALGORITHMS)}")
@@ -469,8 +559,10 @@ class Master:
         self.algorithm = algorithm
         self.record_every = _multiple(output_interval, step, "output_interval")
         self.limits = list(limits)
+        self.chunk_rows = int(chunk_rows)
+        self.call_timeout = call_timeout
         self._log_sink = log
-        self._kept_log: list[LogMessage] = []
+        self._log = LogSummary()
 
     # -- public ----------------------------------------------------------------------------
     def run(
@@ -479,6 +571,8 @@ class Master:
         start_time: float = 0.0,
         progress: Callable[[float], None] | None = None,
         profile: bool = False,
+        sink: RowSink | None = None,
+        on_abort: Callable[[MasterResult], int] | None = None,
     ) -> MasterResult:
         """Instantiate, initialise, simulate to ``stop_time`` and free every instance.
 
@@ -488,6 +582,14 @@ class Master:
             Called with the simulated time about every simulated second.
         profile : bool
             Time each instance's FMI calls separately (adds a little overhead).
+        sink : RowSink, optional
+            Receives the recorded rows a block at a time; by default they are kept in
+            :attr:`MasterResult.columns`.
+        on_abort : callable, optional
+            Called by the watchdog thread when the run must end inside an FMU call (a
+            second Ctrl-C, ``call_timeout``), after the recorded rows went to ``sink``:
+            ``on_abort(result)`` writes what it needs and returns the exit code of the
+            process, which then ends at once (the stuck call cannot be taken back).
         """
         n_steps = _multiple(stop_time - start_time, self.step, "stop_time")
         instances: list[_Instance] = []
@@ -496,13 +598,14 @@ class Master:
                 fmu = self._open(spec)
                 every = 1 if spec.period is None else _multiple(spec.period, self.step, spec.name)
                 instances.append(_Instance(spec, fmu, every))
-            self._connect({instance.name: instance for instance in instances})
+            self._calls = CallRecord(start_time)
+            self._connect({instance.name: instance for instance in instances}, self._calls)
             self._handle_loops(instances)
             self._report_unconnected(instances)
             for instance, spec in zip(instances, self.specs, strict=True):
                 instance.fmu.set_start_values(spec.start_values)
                 instance.fmu.initialize(start_time, stop_time)
-            return self._simulate(instances, n_steps, start_time, progress, profile)
+            return self._simulate(instances, n_steps, start_time, progress, profile, sink, on_abort)
         finally:
             for instance in instances:
                 instance.fmu.close()
@@ -516,12 +619,11 @@ class Master:
         return instance_class(spec.path, spec.name, self._on_log, description)
 
     def _on_log(self, message: LogMessage) -> None:
-        if message.status >= FMI2_WARNING:
-            self._kept_log.append(message)
+        self._log.add(message)
         if self._log_sink is not None:
             self._log_sink(message)
 
-    def _connect(self, by_name: dict[str, _Instance]) -> None:
+    def _connect(self, by_name: dict[str, _Instance], calls: CallRecord) -> None:
         """Check every connection, lay out each instance's arrays and its copy plan."""
         for connection in self.connections:
             check_connection(connection, {name: i.fmu for name, i in by_name.items()})
@@ -531,7 +633,7 @@ class Master:
                 source.connected.append(source_variable)
             by_name[target_name].inputs.append(target_variable)
         for instance in by_name.values():
-            instance.prepare(self.step)
+            instance.prepare(self.step, calls)
         for connection in self.connections:
             source_name, source_variable, target_name, target_variable = connection.split()
             source, target = by_name[source_name], by_name[target_name]
@@ -571,9 +673,14 @@ class Master:
             self._on_log(LogMessage(loop[0].split(".")[0], FMI2_WARNING, MASTER_CATEGORY, text))
 
     # -- the loop ----------------------------------------------------------------------------
-    def _simulate(self, instances, n_steps, start_time, progress, profile) -> MasterResult:
+    def _simulate(
+        self, instances, n_steps, start_time, progress, profile, sink, on_abort
+    ) -> MasterResult:
         h, record_every = self.step, self.record_every
-        recorder = _Recorder(instances, n_steps // record_every + 1, self.limits)
+        rows = n_steps // record_every + 1  # every record_every-th step and the end
+        collector = ColumnCollector() if sink is None else None
+        recorder = _Recorder(instances, self.chunk_rows, self.limits, sink or collector, rows)
+        calls = recorder.calls = self._calls
         timers = {instance.name: 0.0 for instance in instances}
         for instance in instances:
             instance.read_all(start_time)  # the outputs after initialisation, valid at t0
@@ -591,10 +698,39 @@ class Master:
         steps_done = 0
         interrupt = _InterruptFlag()
         started = wall_clock.perf_counter()
+
+        def result(stop: StopInfo | None, steps: int, wall_time: float) -> MasterResult:
+            profile_result = None
+            if profile:
+                profile_result = dict(timers)
+                profile_result["master"] = wall_time - sum(timers.values())
+            return MasterResult(
+                columns=collector.columns() if collector is not None else {},
+                stop=stop,
+                wall_time_s=wall_time,
+                simulated_time_s=steps * h,
+                steps=steps,
+                profile=profile_result,
+                log=self._log,
+                rows=recorder.handed,
+            )
+
+        def abort(kind: str, message: str) -> MasterResult:
+            """The run so far, for the watchdog: the recorder is locked for good."""
+            recorder.lock.acquire()
+            recorder._flush()
+            steps = round((calls.time - start_time) / h)
+            wall_time = wall_clock.perf_counter() - started - recorder.sink_seconds
+            for instance in instances:
+                instance.fmu.remove_files()
+            return result(StopInfo(kind, calls.time, message), steps, wall_time)
+
+        watchdog = Watchdog(calls, interrupt, self.call_timeout, abort, on_abort)
         try:
             for chunk_start in range(0, n_steps, chunk):
                 for k in range(chunk_start, min(chunk_start + chunk, n_steps)):
                     t = start_time + k * h
+                    calls.time = t
                     phase = k % cycle
                     for instance in slow_due[phase]:  # outputs of doStep(t - H, H) valid now
                         instance.publish(t)
@@ -608,6 +744,7 @@ class Master:
                     progress(start_time + steps_done * h)
             if n_steps % record_every == 0:  # the last instant, as every other one
                 t_end = start_time + n_steps * h
+                calls.time = t_end
                 for instance in slow_due[n_steps % cycle]:
                     instance.publish(t_end)
                 record(t_end)
@@ -620,22 +757,18 @@ class Master:
         except KeyboardInterrupt:
             t_stop = start_time + steps_done * h
             stop = StopInfo("interrupted", t_stop, f"interrupted (Ctrl-C) at t = {t_stop:.3f} s")
+        except OSError as error:  # the sink could not write (a full disk)
+            stop = StopInfo(
+                "output_error", calls.time, f"writing the results failed at t = "
+                f"{calls.time:.3f} s: {error}",
+            )  # fmt: skip
         finally:
+            watchdog.stop()
             interrupt.restore()
-        wall_time = wall_clock.perf_counter() - started
-        profile_result = None
-        if profile:
-            profile_result = dict(timers)
-            profile_result["master"] = wall_time - sum(timers.values())
-        return MasterResult(
-            columns=recorder.columns(instances),
-            stop=stop,
-            wall_time_s=wall_time,
-            simulated_time_s=steps_done * h,
-            steps=steps_done,
-            profile=profile_result,
-            log=list(self._kept_log),
-        )
+        if stop is None or stop.kind != "output_error":
+            recorder.flush()
+        wall_time = wall_clock.perf_counter() - started - recorder.sink_seconds
+        return result(stop, steps_done, wall_time)
 
     @staticmethod
     def _gauss_seidel(due: list[_Instance], t: float) -> None:
@@ -658,10 +791,10 @@ class Master:
                 instance.publish(t)
 
     def _last_error_text(self, instance_name: str) -> str:
-        for message in reversed(self._kept_log):
-            if message.instance == instance_name and message.category != MASTER_CATEGORY:
-                return message.text.strip().splitlines()[-1] if message.text.strip() else ""
-        return ""
+        message = self._log.last_problem.get(instance_name)
+        if message is None or message.category == MASTER_CATEGORY or not message.text.strip():
+            return ""  # the master's own reports (unconnected inputs, loops) explain no error
+        return message.text.strip().splitlines()[-1]
 
 
 class DeclaredFmu:
@@ -874,10 +1007,30 @@ class _InterruptFlag:
     def _request(self, signum, frame) -> None:
         self.requested = True
 
+    @property
+    def installed(self) -> bool:
+        return self._previous is not None
+
     def restore(self) -> None:
         if self._previous is not None:
             signal.signal(signal.SIGINT, self._previous)
             self._previous = None
+
+
+def output_names(specs: Sequence[InstanceSpec]) -> list[str]:
+    """The columns a run of ``specs`` records (``time``, ``instance.variable``), read from
+    the model descriptions."""
+    import fmpy
+
+    names = ["time"]
+    for spec in specs:
+        description = fmpy.read_model_description(spec.path)
+        names += [
+            f"{spec.name}.{v.name}"
+            for v in description.modelVariables
+            if v.causality == "output" and v.type == "Real"
+        ]
+    return names
 
 
 def timed(function: Callable, timers: dict[str, float], name: str) -> Callable:

@@ -175,6 +175,7 @@ def load_scenario(
         _check_assembly(source, components, built, system)
 
     window_start = settings.pop("window_start")
+    call_timeout = settings.pop("call_timeout")
     resolved = {**document, **settings}
     resolved["controller"] = {"name": controller_id, **dict(document.get("controller") or {})}
     resolved["controller"]["name"] = controller_id
@@ -183,6 +184,7 @@ def load_scenario(
         description=document.get("description", ""),
         fall_limit=math.radians(settings["fall_limit_deg"]),
         window_start=window_start,
+        call_timeout=call_timeout,
         controller_id=controller_id,
         controller_design=controller_design,
         components=components,
@@ -290,6 +292,9 @@ def _settings(source: str, document: dict, stem: str) -> dict:
         source, "fall_limit_deg", document.get("fall_limit_deg", DEFAULT_FALL_LIMIT_DEG),
         positive=True, maximum=90.0,
     )  # fmt: skip
+    call_timeout = document.get("call_timeout")
+    if call_timeout is not None:
+        call_timeout = number(source, "call_timeout", call_timeout, positive=True)
     window_start = None
     for key, value in mapping(source, "metrics", document.get("metrics", {}) or {}).items():
         if key != "window_start":
@@ -304,6 +309,7 @@ def _settings(source: str, document: dict, stem: str) -> dict:
         "algorithm": algorithm,
         "fall_limit_deg": fall_limit_deg,
         "window_start": window_start,
+        "call_timeout": call_timeout,
     }
 
 

@@ -39,6 +39,7 @@ TOP_LEVEL = (
     "seed",
     "algorithm",
     "fall_limit_deg",
+    "call_timeout",
     "metrics",
     "system",
     *INSTANCES,
@@ -105,6 +106,8 @@ class Scenario:
     document: dict[str, Any]
     #: The ``system`` section (a SystemSection), None for the loop exactly as defined.
     system: Any = None
+    #: Wall-clock limit of one FMI call [s] (``call_timeout``), None for none.
+    call_timeout: float | None = None
 
     @property
     def problem(self) -> str:
