@@ -192,14 +192,25 @@ def run_metrics(
 
 
 class ProgressBar:
-    """A one-line progress bar on stderr, shown once a run has taken ``delay`` seconds."""
+    """A one-line progress bar on stderr, shown once a run has taken ``delay`` seconds.
 
-    def __init__(self, label: str, delay: float = 2.0, stream=sys.stderr):
+    On a stream that is not a terminal nothing is drawn unless ``lines`` is set
+    (``cosim run --progress``): then every report, about once per simulated second, is
+    written as a plain line ``label: t = <simulated> / <total> s``, from the first one on,
+    for logs and for a supervising process that waits for the loop to run.
+    """
+
+    def __init__(self, label: str, delay: float = 2.0, stream=sys.stderr, lines: bool = False):
         self.label, self.delay, self.stream = label, delay, stream
+        self.lines = lines and not stream.isatty()
         self.started = wall_clock.perf_counter()
         self.shown = False
 
     def __call__(self, simulated: float, total: float) -> None:
+        if self.lines:
+            self.stream.write(f"{self.label}: t = {simulated:.2f} / {total:g} s\n")
+            self.stream.flush()
+            return
         elapsed = wall_clock.perf_counter() - self.started
         if elapsed < self.delay or not self.stream.isatty():
             return

@@ -128,6 +128,9 @@ inputs = np.array(rows, dtype=[(name, float) for name in names])
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.096, step_size=0.008, input=inputs)
 print(result["psi"][-1], result["u"][-1])
 print(sys.modules["pendulum3d.camera.model"].__file__)  # imported by the FMU, not by this script
+# end as the package's processes do: pythonfmu's exit teardown aborts about 1 in 4 exits
+from pendulum3d.cosim.fmi import exit_skipping_teardown
+exit_skipping_teardown(0)
 """
 
 

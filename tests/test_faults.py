@@ -8,7 +8,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 import zipfile
 
 import numpy as np
@@ -100,24 +99,22 @@ def test_fallen_pendulum_exit_0_with_warning_and_results(tmp_path, capsys):
 
 # -- Ctrl-C ---------------------------------------------------------------------------------
 def test_ctrl_c_keeps_results_and_exits_130(tmp_path):
-    path = _write(tmp_path, _regulation(stop_time=1200.0))  # about 25 s of wall time
+    """SIGINT once the loop runs (its first ``--progress`` line): exit 130, results kept."""
+    path = _write(tmp_path, _regulation(stop_time=1200.0))  # minutes of wall time
     out = tmp_path / "out"
+    command = [sys.executable, "-m", "pendulum3d.cosim", "run", str(path), "--out", str(out)]
     process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "pendulum3d.cosim",
-            "run",
-            str(path),
-            "--out",
-            str(out),
-            "--no-plot",
-        ],
+        [*command, "--no-plot", "--progress"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(8.0)  # imports, FMU check and instantiation take about 1.5 s
+    seen = []
+    for line in process.stderr:  # the first progress line: one simulated second recorded
+        seen.append(line)
+        if line.startswith("regulation/state_feedback: t = "):
+            break
+    assert seen and seen[-1].startswith("regulation/state_feedback: t = "), "".join(seen)
     process.send_signal(signal.SIGINT)
     _, error = process.communicate(timeout=120)
     assert process.returncode == 130, error

@@ -300,6 +300,9 @@ start = {"psi_0": 0.03}
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.5, step_size=0.001, start_values=start)
 print(result["psi"][-1], result["ball_Z"][-1])
 print(sys.modules["pendulum3d.plant.model"].__file__)  # imported by the FMU, not by this script
+# end as the package's processes do: pythonfmu's exit teardown aborts about 1 in 4 exits
+from pendulum3d.cosim.fmi import exit_skipping_teardown
+exit_skipping_teardown(0)
 """
 
 

@@ -41,6 +41,12 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--no-plot", action="store_true", help="do not draw the PNG plots")
     parser.add_argument(
+        "--progress",
+        action="store_true",
+        help="on a stderr that is not a terminal (a log, a pipe), print the progress as plain "
+        "lines 'NAME/CONTROLLER: t = T / STOP s' about once per simulated second",
+    )
+    parser.add_argument(
         "--profile",
         action="store_true",
         help="report the time per macro step inside each FMU and in the master",
@@ -67,7 +73,7 @@ def main(args) -> int:
     except (ScenarioError, OutputError) as error:
         print(f"cosim run: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    bar = ProgressBar(f"{scenario.name}/{scenario.controller_id}")
+    bar = ProgressBar(f"{scenario.name}/{scenario.controller_id}", lines=args.progress)
     try:
         result = run_scenario(
             scenario, out_dir=args.out, plot=not args.no_plot, progress=bar, profile=args.profile
