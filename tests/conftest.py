@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -41,5 +42,11 @@ def pytest_sessionfinish(session, exitstatus):
 @pytest.hookimpl(trylast=True)
 def pytest_unconfigure(config):
     """End the test process without pythonfmu's exit-time teardown (cosim.fmi), after
-    every report is written, so that pytest's exit code is the tests' verdict."""
+    every report is written, so that pytest's exit code is the tests' verdict.
+
+    Not under mutmut (tests/mutation.sh), which runs pytest inside its own process and
+    reads the verdict from ``pytest.main``.
+    """
+    if "MUTANT_UNDER_TEST" in os.environ:
+        return
     exit_skipping_teardown(_EXIT_STATUS[0])

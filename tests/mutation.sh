@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Mutation testing with mutmut (not in CI: slow).  Usage, from the repository root:
+#
+#   tests/mutation.sh                                   # [tool.mutmut] only_mutate of pyproject
+#   tests/mutation.sh 'src/pendulum3d/cosim/master.py'  # only these (globs, staged paths)
+#
+# mutmut names a mutant by its file's path below ./ or src/, and the tests import the
+# package as pendulum3d.<folder>: so the package is staged as src/pendulum3d/<folder> in
+# a scratch folder ($MUTATION_DIR, default /tmp/pendulum3d-mutation), with tests/,
+# scenarios/ and pyproject.toml beside it, and mutmut runs there on the tests of
+# [tool.mutmut] pytest_add_cli_args_test_selection (the fast model and master tests).
+# The scores per module: `tests/mutation.sh` prints mutmut's results at the end; the
+# last run's numbers and the survivors accepted are in docs/testing.md.
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+stage=${MUTATION_DIR:-/tmp/pendulum3d-mutation}
+rm -rf "$stage"
+mkdir -p "$stage/src/pendulum3d"
+for folder in plant camera controllers fmus cosim scenarios; do
+    cp -r "$root/$folder" "$stage/src/pendulum3d/$folder"
+done
+cp -r "$root/tests" "$root/scenarios" "$root/pyproject.toml" "$stage/"
+find "$stage" -name __pycache__ -prune -exec rm -rf {} +
+# the staged configuration: the modules given (globs of staged paths) in place of the
+# configured ones; test files of the selection that this checkout lacks left out
+python - "$stage" "$@" <<'PY'
+import re, sys
+from pathlib import Path
+
+stage, patterns = Path(sys.argv[1]), sys.argv[2:]
+path = stage / "pyproject.toml"
+text = path.read_text()
+if patterns:
+    listed = "[" + ", ".join(f'"{p}"' for p in patterns) + "]"
+    text = re.sub(r"(?ms)^only_mutate = \[.*?\]", f"only_mutate = {listed}", text)
+for name in re.findall(r'"(tests/test_\w+\.py)",\n', text):
+    if not (stage / name).exists():
+        text = text.replace(f'    "{name}",\n', "")
+path.write_text(text)
+PY
+cd "$stage"
+# the original package must not be importable: mutmut puts mutants/src first on sys.path
+unset PYTHONPATH
+export COSIM_FMU_DIR="$stage/fmus-built"
+mutmut run --max-children "${MUTATION_JOBS:-2}" || true
+mutmut results --all true > results.txt || true
+python "$root/tests/mutation_score.py" "$stage"
+echo "survivors: cd $stage && mutmut results; mutmut show NAME"
