@@ -194,9 +194,14 @@ def test_foreign_fmu_with_our_interface_runs(tmp_path, fmu_dir):
     ours = build_fmu("StateFeedback", fmu_dir)
     foreign = shutil.copy(ours, tmp_path / "Copied.fmu")
     document = _with_fmu(tmp_path, foreign)
-    document["controller"]["K[1,1]"] = -870.0  # validated against the FMU's own description
     result = run_scenario(document, write=False)
     assert result.stop is None and result.metrics["max_abs_psi_deg"] < 5.0
+    # an override reaches the foreign FMU: without its psi gain the pendulum falls
+    document["controller"]["K[1,1]"] = 0.0  # validated against the FMU's own description
+    document["fall_limit_deg"] = 5.0
+    result = run_scenario(document, write=False)
+    assert result.scenario.components["controller"].start_values["K[1,1]"] == 0.0
+    assert result.metrics["fell"] is True
     document["controller"]["K[9,9]"] = 1.0
     with pytest.raises(ScenarioError, match=r"controller.K\[9,9\].*unknown key"):
         load_scenario(document)

@@ -17,6 +17,7 @@ from pendulum3d.cosim.ssp import SSD_FILE, export_ssp, run_ssp_in_subprocess
 from pendulum3d.cosim.system import CONNECTIONS, ORDER
 
 from .conftest import SCENARIOS
+from .test_riccati import STATE_FEEDBACK_Q, STATE_FEEDBACK_R, printed_4_42, riccati_gain
 
 pytest.importorskip("libcosimpy")
 
@@ -86,8 +87,13 @@ def test_designed_gains_of_the_scenario_are_bound(tmp_path, fmu_dir):
     with zipfile.ZipFile(path) as archive:
         root = ElementTree.fromstring(archive.read(SSD_FILE))
     gains = _parameters(root, "controller")
-    assert any(name.startswith("K[") for name in gains)
-    assert all(math.isfinite(float(value)) for value in gains.values())
+    # the gains of the scenario's weights, solved independently (scipy's Riccati solver)
+    A, B, _ = printed_4_42()
+    expected = riccati_gain(A, B, STATE_FEEDBACK_Q, (0.01, 0.01))
+    bound = np.array([[float(gains[f"K[{i},{j}]"]) for j in range(1, 9)] for i in (1, 2)])
+    np.testing.assert_allclose(bound, expected, rtol=1e-6, atol=1e-9)
+    default = riccati_gain(A, B, STATE_FEEDBACK_Q, STATE_FEEDBACK_R)
+    assert np.abs(bound - default).max() > 100.0  # not the default design's gains
 
 
 def test_libcosim_runs_the_ssp_and_agrees_with_the_jacobi_master(tmp_path, fmu_dir):
