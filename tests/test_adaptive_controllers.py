@@ -27,6 +27,7 @@ from pendulum3d.controllers.feedback_linearization import (
 from pendulum3d.controllers.linear_model import NominalPlant
 from pendulum3d.controllers.mrac import (
     MracAxis,
+    MracTrackingLaw,
     canonical_transformation,
     design_mrac,
     design_mrac_tracking,
@@ -35,6 +36,7 @@ from pendulum3d.controllers.mrac import (
 from pendulum3d.controllers.pid import PidAxis, compensator_matrices, design_pid
 from pendulum3d.cosim.run import run_scenario
 from tests.conftest import SCENARIOS
+from tests.test_lqr_controllers import camera_loop
 
 PLANT = NominalPlant()
 AXES = ((PLANT.tau_x, PLANT.K_x), (PLANT.tau_y, PLANT.K_y))
@@ -366,3 +368,31 @@ def test_laws_reject_gains_of_the_wrong_size():
         LinearizedAxis(PLANT.tau_x, PLANT.K_x, PLANT.l, PLANT.g, 5.8, (1.0, 2.0, 3.0))
     with pytest.raises(ValueError):
         PidAxis((6.0, 6.0, 1.0), (-1100.0, -10.0, -100.0), (-360.0, 0.0, -20.0))
+
+
+def test_mrac_tracking_adapts_K_r_as_4_86_says_on_the_ramp():
+    """On a ramp along x, K_r_x moves by the integral of (4.86),
+    dK_r/dt = -(p12 e_x + p22 e_x') gamma r_x with e_x = x_m - x, evaluated here on the run's
+    cart states and the reference model (4.82) simulated by scipy; K_r_y (r_y = 0) stays."""
+    gains = design_mrac_tracking()
+    law = MracTrackingLaw(
+        gains["K_x"], gains["K_psi"], gains["K_r_x"], gains["K_y"], gains["K_vartheta"],
+        gains["K_r_y"], gains["P"], gains["gamma_cart"], gains["gamma_angle"], gains["L"],
+        gains["omega_n"],
+    )  # fmt: skip
+    time, states, refs = camera_loop(law, 6.0, lambda t: (min(0.01 * t, 0.05), 0.0))
+    omega = 20.0  # 4.2.2.5, the unit-DC-gain ITAE model of (4.82)
+    model = scipy.signal.StateSpace(
+        [[0.0, 1.0], [-omega * omega, -3.2 * omega]],
+        [[0.0], [omega * omega]],
+        np.eye(2),
+        np.zeros((2, 1)),
+    )
+    _, x_m, _ = scipy.signal.lsim(model, refs[:, 0], time)
+    P, gamma = np.asarray(gains["P"]), float(np.ravel(gains["gamma_cart"])[0])
+    e, e_dot = x_m[:, 0] - states[:, 2], x_m[:, 1] - states[:, 3]
+    predicted = -np.sum((P[0, 1] * e + P[1, 1] * e_dot) * gamma * refs[:, 0]) * 0.001
+    moved = law._x_law.K[4] - gains["K_r_x"]  # K_r is internal: the FMU has no output for it
+    assert predicted > 1e-3  # the cart lags its model: (4.86) raises K_r here
+    assert moved == pytest.approx(predicted, rel=0.05)
+    assert law._y_law.K[4] == gains["K_r_y"]
