@@ -329,11 +329,46 @@ def simulate_reference(fmu: Path, setup: dict):
     )
 
 
-def write_reference_result(model_identifier: str, fmu: Path) -> Path:
-    """(Re)write ``<id>_ref.csv`` from ``<id>_ref.json`` by simulating ``fmu``."""
+def write_reference_result(model_identifier: str, fmu: Path) -> tuple[Path, list[str]]:
+    """(Re)write ``<id>_ref.csv`` from ``<id>_ref.json`` by simulating ``fmu``.
+
+    Returns
+    -------
+    path : Path
+        The reference result written.
+    changes : list of str
+        What differs from the file it replaced, one line per changed column (empty if
+        nothing changed).
+    """
     import fmpy.util
 
     setup_file, result_file = reference_files(model_identifier)
     result = simulate_reference(fmu, json.loads(setup_file.read_text()))
+    before = _read_reference(result_file) if result_file.is_file() else None
     fmpy.util.write_csv(str(result_file), result)
-    return result_file
+    after = _read_reference(result_file)
+    if before is None:
+        return result_file, ["new file"]
+    changes = [f"column {name} removed" for name in before if name not in after]
+    for name, values in after.items():
+        old = before.get(name)
+        if old is None:
+            changes.append(f"column {name} added")
+        elif len(old) != len(values):
+            changes.append(f"{name}: {len(values)} rows instead of {len(old)}")
+        elif old != values:
+            k = max(range(len(values)), key=lambda i: abs(values[i] - old[i]))
+            changes.append(
+                f"{name}: max |change| {abs(values[k] - old[k]):.3g} at row {k} "
+                f"({old[k]!r} -> {values[k]!r})"
+            )
+    return result_file, changes
+
+
+def _read_reference(path: Path) -> dict[str, list[float]]:
+    """Columns of a reference result CSV: name -> values."""
+    import csv
+
+    with open(path, newline="") as file:
+        header, *rows = list(csv.reader(file))
+    return {name: [float(row[j]) for row in rows] for j, name in enumerate(header)}

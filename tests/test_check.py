@@ -12,6 +12,7 @@ import fmpy
 import numpy as np
 import pytest
 
+from pendulum3d.cosim import check as check_module
 from pendulum3d.cosim.build import build_all
 from pendulum3d.cosim.check import CHECKS, check_fmu, reference_files, simulate_reference
 from pendulum3d.cosim.cli import main
@@ -119,8 +120,12 @@ def test_every_fmu_ships_a_readme_listing_its_variables(shipped):
                 assert float(listed) == pytest.approx(float(variable.start)), variable.name
 
 
-def test_every_fmu_reproduces_its_shipped_reference_result(shipped):
-    """fmus/<id>/<id>_ref.csv: what a user's import of the FMU must reproduce."""
+def test_golden_every_fmu_reproduces_its_shipped_reference_result(shipped):
+    """Golden files fmus/<id>/<id>_ref.csv: what a user's import of the FMU must reproduce.
+
+    Written by the code itself (``cosim check --write-references``, which prints what
+    changed), so they catch changes, not errors.
+    """
     for identifier, fmu in shipped.items():
         setup_file, result_file = reference_files(identifier)
         with open(result_file, newline="") as file:
@@ -134,3 +139,28 @@ def test_every_fmu_reproduces_its_shipped_reference_result(shipped):
             np.testing.assert_allclose(
                 result[name], expected[name], rtol=1e-7, atol=1e-10, err_msg=f"{identifier}.{name}"
             )
+
+
+def test_write_references_prints_what_changed(shipped, tmp_path, monkeypatch):
+    """`cosim check --write-references` names each changed column, value before and after."""
+    setup, result = reference_files("Reference")
+    copies = tmp_path / setup.name, tmp_path / result.name
+    copies[0].write_text(setup.read_text())
+    monkeypatch.setattr(check_module, "reference_files", lambda identifier: copies)
+
+    def rewrite() -> list[str]:
+        path, changes = check_module.write_reference_result("Reference", shipped["Reference"])
+        assert path == copies[1]
+        return changes
+
+    assert rewrite() == ["new file"]
+    assert rewrite() == []
+    header, *rows = copies[1].read_text().splitlines()
+    r_x = next(csv.reader([header])).index("r_x")
+    row = rows[40].split(",")
+    written, row[r_x] = float(row[r_x]), "0.125"
+    rows[40] = ",".join(row)
+    copies[1].write_text("\n".join([header, *rows]) + "\n")
+    assert rewrite() == [
+        f"r_x: max |change| {abs(written - 0.125):.3g} at row 40 (0.125 -> {written!r})"
+    ]

@@ -112,10 +112,13 @@ def test_camera_latency_through_the_master(transfer_delay, first_visible):
 
 
 def test_tilted_scenario_reports_angles_from_gravity():
+    """(3.19): psi' = psi - theta with theta = 1.0 deg, gamma = -0.9 deg of tilted.yaml."""
     result = run_scenario(SCENARIOS / "tilted.yaml", stop_time=2.0, write=False)
+    psi, vartheta = (np.degrees(result.columns[f"plant.{a}"]) for a in ("psi", "vartheta"))
+    assert psi[0] == pytest.approx(2.72) and vartheta[0] == pytest.approx(0.82)
+    # from gravity the pendulum starts at 1.72 deg on both axes (4.2.1.5)
+    assert result.metrics["max_abs_psi_deg"] == pytest.approx(np.abs(psi - 1.0).max())
+    assert result.metrics["max_abs_vartheta_deg"] == pytest.approx(np.abs(vartheta + 0.9).max())
+    assert result.metrics["max_abs_psi_deg"] < np.abs(psi).max()
     plant = result.scenario.components["plant"].start_values
-    psi_from_gravity = result.columns["plant.psi"] - plant["theta"]
-    assert result.metrics["max_abs_psi_deg"] == pytest.approx(
-        np.degrees(np.max(np.abs(psi_from_gravity)))
-    )
     assert result.scenario.components["camera"].start_values["alpha"] == plant["alpha"]

@@ -51,8 +51,14 @@ def main(args) -> int:
         from pendulum3d.cosim.build import build_all
         from pendulum3d.cosim.check import write_reference_result
 
-        for identifier, path in build_all().items():
-            print(write_reference_result(identifier, path))
+        changed = 0
+        for identifier, fmu in build_all().items():
+            path, changes = write_reference_result(identifier, fmu)
+            changed += bool(changes)
+            print(f"{path}: {'unchanged' if not changes else changes[0]}")
+            for line in changes[1:]:
+                print(f"    {line}")
+        print(f"{changed} of {len(FMUS)} reference results changed")
         return 0
     checks = CHECKS
     if args.only:
