@@ -230,3 +230,21 @@ def test_run_algorithm_jacobi_from_the_command_line(tmp_path):
     assert np.abs(gauss[:, x] - jacobi[:, x]).max() < 5e-3
     psi = header.index("plant.psi")
     assert np.abs(jacobi[:, psi]).max() > np.abs(gauss[:, psi]).max()
+
+
+def test_run_windowed_metrics_start_where_the_scenario_says(tmp_path):
+    """metrics.window_start (s): the settled metrics over t >= 0.6 s of the written results;
+    by default the last 5 s of a regulation run (from 0 s on a 1 s run)."""
+    for window, expected_start in ((None, 0.0), (0.6, 0.6)):
+        changes = {} if window is None else {"metrics": {"window_start": window}}
+        path = short_regulation(tmp_path, **changes)
+        out = tmp_path / f"window-{window}"
+        assert main(["run", str(path), "--out", str(out), "--no-plot"]) == 0
+        metrics = json.loads((out / "metrics.json").read_text())
+        header, data = read_csv(out / "results.csv")
+        settled = data[data[:, 0] >= expected_start - 1e-9]
+        psi = np.degrees(settled[:, header.index("plant.psi")])
+        assert metrics["window_start_s"] == expected_start
+        assert metrics["rms_psi_window_deg"] == pytest.approx(np.sqrt(np.mean(psi**2)))
+        x, y = (settled[:, header.index(f"plant.{axis}")] for axis in ("x", "y"))
+        assert metrics["max_cart_offset_window_m"] == pytest.approx(np.hypot(x, y).max())

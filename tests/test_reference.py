@@ -90,3 +90,35 @@ def test_reference_moves_to_the_end_of_each_step(reference_fmu):
     np.testing.assert_allclose(result["r_x"], expected_x, atol=1e-12)
     np.testing.assert_allclose(result["r_y"], expected_y, atol=1e-12)
     assert result["r_x"][time == 15.0] == pytest.approx(0.05)  # the ramp reaches R at 15 s
+
+
+# -- the adaptive trackers on the varying circle, end to end ----------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "controller, bound_mm",
+    [
+        # docs/thesis-reproduction.md (4.2.2.5): 12.93 mm, the best on the varying circle (6.1);
+        # 15 mm keeps it below every other tracker there (30.3 mm and more)
+        ("feedback_linearization_mrac", 15.0),
+        # 30.34 mm documented; 35 mm keeps it well below the robust tracker's 60.6 mm
+        ("mrac_tracking", 35.0),
+    ],
+)
+def test_adaptive_trackers_follow_the_varying_circle(controller, bound_mm):
+    """circle_ramp_varying.yaml as shipped (image camera), 120 s: the cart's RMS distance
+    from Table 4.1's path (closed form, not the reference.* columns) for t > 60 s."""
+    from pendulum3d.cosim.run import run_scenario
+
+    result = run_scenario(
+        SCENARIOS / "circle_ramp_varying.yaml", controller=controller, write=False
+    )
+    assert result.stop is None and not result.metrics["fell"]
+    columns = result.columns
+    time = columns["time"]
+    assert time[-1] == pytest.approx(120.0)
+    r_x, r_y = table_4_1(time, 0.05, 0.5, 0.01)
+    error = np.hypot(columns["plant.x"] - r_x, columns["plant.y"] - r_y)[time > 60.0]
+    rms_mm = 1e3 * np.sqrt(np.mean(error**2))
+    assert rms_mm < bound_mm
+    # the cart moves along the circle: it is not sitting at the centre (error = R = 50 mm)
+    assert 1e3 * np.hypot(columns["plant.x"], columns["plant.y"])[time > 60.0].min() > 30.0
