@@ -15,7 +15,7 @@ logs=${REPEAT_LOGS:-/tmp/pendulum3d-repeat}
 mkdir -p "$logs"
 green=0
 for k in $(seq 1 "$runs"); do
-    python -m pytest -q -p no:cacheprovider "$@" > "$logs/run-$k.log" 2>&1
+    python -m pytest -p no:cacheprovider "$@" > "$logs/run-$k.log" 2>&1
     code=$?
     seed=$(grep -o 'randomly-seed=[0-9]*' "$logs/run-$k.log" | head -1)
     summary=$(tail -1 "$logs/run-$k.log")
