@@ -35,6 +35,16 @@ def test_fmus(tmp_path_factory) -> dict[str, Path]:
 _EXIT_STATUS = [0]
 
 
+def pytest_terminal_summary(terminalreporter, config):
+    """The order's seed also under ``-q`` (CI), where pytest-randomly's header is not shown."""
+    if config.pluginmanager.hasplugin("randomly"):
+        seed = config.getoption("randomly_seed")
+        terminalreporter.write_line(
+            f"test order shuffled by pytest-randomly, seed {seed} "
+            f"(replay: python -m pytest -p randomly --randomly-seed={seed})"
+        )
+
+
 def pytest_sessionfinish(session, exitstatus):
     _EXIT_STATUS[0] = int(exitstatus)
 
