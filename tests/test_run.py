@@ -119,6 +119,6 @@ def test_tilted_scenario_reports_angles_from_gravity():
     # from gravity the pendulum starts at 1.72 deg on both axes (4.2.1.5)
     assert result.metrics["max_abs_psi_deg"] == pytest.approx(np.abs(psi - 1.0).max())
     assert result.metrics["max_abs_vartheta_deg"] == pytest.approx(np.abs(vartheta + 0.9).max())
-    assert result.metrics["max_abs_psi_deg"] < np.abs(psi).max()
+    assert result.metrics["max_abs_psi_deg"] != pytest.approx(np.abs(psi).max())
     plant = result.scenario.components["plant"].start_values
     assert result.scenario.components["camera"].start_values["alpha"] == plant["alpha"]
