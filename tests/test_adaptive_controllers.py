@@ -205,15 +205,17 @@ def test_initial_mrac_gains_against_4_72_and_4_76():
 def test_mrac_axis_adapts_by_4_68():
     gains = design_mrac()
     T, _ = canonical_transformation(PLANT.tau_x, PLANT.K_x)
-    axis = MracAxis(T, gains["P"], gains["gamma"], gains["K_psi_x"])
-    X = np.array([0.02, -0.1, 0.01, 0.05])
+    gamma = np.array([1e3, 2e3, 3e3, 4e3])  # distinct rates: each gain its own
+    axis = MracAxis(T, gains["P"], gamma, gains["K_psi_x"])
+    X = np.array([0.02, -0.1, 0.01, 0.03])  # every z_i nonzero
     z = np.linalg.solve(T, X)
+    assert np.abs(z).min() > 1e-4
     K_0 = gains["K_psi_x"].ravel()
     h = 0.001
     u = axis.step(*X, h)
     assert u == pytest.approx(-K_0 @ z)  # (4.69)
     e = -z  # reference model at rest
-    K_dot = -(e @ gains["P"][:, 3]) * gains["gamma"].ravel() * z  # (4.68)
+    K_dot = -(e @ gains["P"][:, 3]) * gamma * z  # (4.68)
     np.testing.assert_allclose(np.array(axis.K) - K_0, h * K_dot, rtol=1e-6, atol=1e-12)
     axis.reset()
     np.testing.assert_array_equal(axis.K, K_0)
