@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -34,6 +35,16 @@ def test_fmus(tmp_path_factory) -> dict[str, Path]:
 _EXIT_STATUS = [0]
 
 
+def pytest_terminal_summary(terminalreporter, config):
+    """The order's seed also under ``-q`` (CI), where pytest-randomly's header is not shown."""
+    if config.pluginmanager.hasplugin("randomly"):
+        seed = config.getoption("randomly_seed")
+        terminalreporter.write_line(
+            f"test order shuffled by pytest-randomly, seed {seed} "
+            f"(replay: python -m pytest -p randomly --randomly-seed={seed})"
+        )
+
+
 def pytest_sessionfinish(session, exitstatus):
     _EXIT_STATUS[0] = int(exitstatus)
 
@@ -41,5 +52,11 @@ def pytest_sessionfinish(session, exitstatus):
 @pytest.hookimpl(trylast=True)
 def pytest_unconfigure(config):
     """End the test process without pythonfmu's exit-time teardown (cosim.fmi), after
-    every report is written, so that pytest's exit code is the tests' verdict."""
+    every report is written, so that pytest's exit code is the tests' verdict.
+
+    Not under mutmut (tests/mutation.sh), which runs pytest inside its own process and
+    reads the verdict from ``pytest.main``.
+    """
+    if "MUTANT_UNDER_TEST" in os.environ:
+        return
     exit_skipping_teardown(_EXIT_STATUS[0])

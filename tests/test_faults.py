@@ -8,7 +8,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 import zipfile
 
 import numpy as np
@@ -100,24 +99,22 @@ def test_fallen_pendulum_exit_0_with_warning_and_results(tmp_path, capsys):
 
 # -- Ctrl-C ---------------------------------------------------------------------------------
 def test_ctrl_c_keeps_results_and_exits_130(tmp_path):
-    path = _write(tmp_path, _regulation(stop_time=1200.0))  # about 25 s of wall time
+    """SIGINT once the loop runs (its first ``--progress`` line): exit 130, results kept."""
+    path = _write(tmp_path, _regulation(stop_time=1200.0))  # minutes of wall time
     out = tmp_path / "out"
+    command = [sys.executable, "-m", "pendulum3d.cosim", "run", str(path), "--out", str(out)]
     process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "pendulum3d.cosim",
-            "run",
-            str(path),
-            "--out",
-            str(out),
-            "--no-plot",
-        ],
+        [*command, "--no-plot", "--progress"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(8.0)  # imports, FMU check and instantiation take about 1.5 s
+    seen = []
+    for line in process.stderr:  # the first progress line: one simulated second recorded
+        seen.append(line)
+        if line.startswith("regulation/state_feedback: t = "):
+            break
+    assert seen and seen[-1].startswith("regulation/state_feedback: t = "), "".join(seen)
     process.send_signal(signal.SIGINT)
     _, error = process.communicate(timeout=120)
     assert process.returncode == 130, error
@@ -197,9 +194,14 @@ def test_foreign_fmu_with_our_interface_runs(tmp_path, fmu_dir):
     ours = build_fmu("StateFeedback", fmu_dir)
     foreign = shutil.copy(ours, tmp_path / "Copied.fmu")
     document = _with_fmu(tmp_path, foreign)
-    document["controller"]["K[1,1]"] = -870.0  # validated against the FMU's own description
     result = run_scenario(document, write=False)
     assert result.stop is None and result.metrics["max_abs_psi_deg"] < 5.0
+    # an override reaches the foreign FMU: without its psi gain the pendulum falls
+    document["controller"]["K[1,1]"] = 0.0  # validated against the FMU's own description
+    document["fall_limit_deg"] = 5.0
+    result = run_scenario(document, write=False)
+    assert result.scenario.components["controller"].start_values["K[1,1]"] == 0.0
+    assert result.metrics["fell"] is True
     document["controller"]["K[9,9]"] = 1.0
     with pytest.raises(ScenarioError, match=r"controller.K\[9,9\].*unknown key"):
         load_scenario(document)
