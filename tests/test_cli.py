@@ -18,9 +18,10 @@ from pendulum3d.fmus.catalogue import FMUS
 from .conftest import SCENARIOS
 from .test_riccati import STATE_FEEDBACK_Q, STATE_FEEDBACK_R, printed_4_42, riccati_gain
 
+#: Every controller id, written out (not read from the registry the command prints).
 CONTROLLER_IDS = (
     "pid state_feedback feedback_linearization mrac state_feedback_tracking mrac_tracking "
-    "robust_tracking feedback_linearization_mrac"
+    "robust_tracking feedback_linearization_mrac mpc universal_tracking"
 ).split()
 
 
@@ -185,17 +186,18 @@ def test_list_names_every_controller_and_fmu(capsys):
         assert f"  {controller} " in printed
     for identifier in FMUS:
         assert f"{identifier}.fmu" in printed
-    assert len(FMUS) == 11
+    assert len(FMUS) == len(CONTROLLER_IDS) + 4  # plant, camera, reference, angle filter
 
 
 def test_build_into_a_folder_then_skips_what_is_current(tmp_path, capsys):
     out = tmp_path / "built"
     assert main(["build", "--out", str(out)]) == 0
-    first = capsys.readouterr().out.splitlines()
+    *first, summary = capsys.readouterr().out.splitlines()
     assert len(first) == len(FMUS) and all(line.startswith("built") for line in first)
+    assert summary == f"{len(FMUS)} FMUs in {out.resolve()}"
     assert sorted(p.name for p in out.glob("*.fmu")) == sorted(f"{i}.fmu" for i in FMUS)
     assert main(["build", "--out", str(out)]) == 0
-    second = capsys.readouterr().out.splitlines()
+    *second, _ = capsys.readouterr().out.splitlines()
     assert len(second) == len(FMUS) and all(line.startswith("current") for line in second)
 
 

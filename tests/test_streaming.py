@@ -230,6 +230,7 @@ def _peak_memory(small_fmus, folder, stop_time) -> tuple[int, _Files, object]:
 def test_memory_does_not_grow_with_the_stop_time(small_fmus, tmp_path):
     """100 s and 300 s, a row every 10 ms (10 001 and 30 001 rows of 4 columns, 0.32 and
     0.96 MB in memory): the same traced peak to 100 kB, blocks of at most 64 rows."""
+    _peak_memory(small_fmus, tmp_path / "warm", 1.0)  # one-time caches and imports first
     short, _, _ = _peak_memory(small_fmus, tmp_path / "short", 100.0)
     peak, files, result = _peak_memory(small_fmus, tmp_path / "long", 300.0)
     assert result.stop is None and result.rows == 30_001 and files.largest == 64
