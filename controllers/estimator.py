@@ -300,7 +300,7 @@ class EstimatedLaw:
             delay_compensated_estimators,
         )
 
-        self._x_axis, self._y_axis = delay_compensated_estimators(*self._design, delay, period)
+        self._x_axis, self._y_axis = delay_compensated_estimators(self._design[1], delay, period)
         self.delay_compensated = True
 
     def _parts(self) -> tuple:

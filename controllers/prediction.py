@@ -29,13 +29,14 @@ compensate_delay`): the laws receive the predicted state in place of the estimat
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections import deque
 from operator import mul
 
 import numpy as np
 
-from pendulum3d.controllers.estimator import NOMINAL_PLANT, AxisEstimator, axis_gain
+from pendulum3d.controllers.estimator import AXIS_C, NOMINAL_PLANT, design_estimator
 from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices
 
 __all__ = [
@@ -51,6 +52,30 @@ _TAYLOR_NORM = 0.5
 _TAYLOR_TERMS = 18
 #: Relative tolerance on ``delay / h`` being a whole number.
 _WHOLE_TOLERANCE = 1e-9
+#: The noise intensities (4.48) is designed with, which the frame gain is designed from.
+ESTIMATOR_WEIGHTS = {
+    name: parameter.default
+    for name, parameter in inspect.signature(design_estimator).parameters.items()
+    if name in ("Q_diag", "R_diag")
+}
+#: Riccati iterations allowed, and the relative change at which ``P`` has converged.
+_RICCATI_ITERATIONS = 100_000
+_RICCATI_TOLERANCE = 1e-14
+
+
+def _expm(M: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a square ``M`` by scaling and squaring of its Taylor series."""
+    norm = float(np.max(np.sum(np.abs(M), axis=1)))  # infinity norm
+    squarings = max(0, math.ceil(math.log2(norm / _TAYLOR_NORM))) if norm > 0.0 else 0
+    M = M / 2.0**squarings
+    term = np.eye(M.shape[0])
+    exponential = term.copy()
+    for k in range(1, _TAYLOR_TERMS + 1):
+        term = term @ M / k
+        exponential += term
+    for _ in range(squarings):
+        exponential = exponential @ exponential
+    return exponential
 
 
 def zero_order_hold(F: np.ndarray, G: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -78,17 +103,77 @@ def zero_order_hold(F: np.ndarray, G: np.ndarray, h: float) -> tuple[np.ndarray,
     n, m = G.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n], M[:n, n:] = F * h, G * h
-    norm = float(np.max(np.sum(np.abs(M), axis=1)))  # infinity norm
-    squarings = max(0, math.ceil(math.log2(norm / _TAYLOR_NORM))) if norm > 0.0 else 0
-    M /= 2.0**squarings
-    term = np.eye(n + m)
-    exponential = term.copy()
-    for k in range(1, _TAYLOR_TERMS + 1):
-        term = term @ M / k
-        exponential += term
-    for _ in range(squarings):
-        exponential = exponential @ exponential
+    exponential = _expm(M)
     return exponential[:n, :n], exponential[:n, n:]
+
+
+def sampled_noise(F: np.ndarray, Q: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Transition and process-noise covariance of ``z' = F z + w`` sampled every ``T``.
+
+    ``Phi = exp(F T)``, ``Q_T = int_0^T exp(F s) Q exp(F s)^T ds`` for white ``w`` of
+    intensity ``Q`` (Van Loan 1978: ``exp([[-F, Q], [0, F^T]] T)``).
+
+    Parameters
+    ----------
+    F, Q : array_like, shape (n, n)
+    T : float
+        Sampling period [s], > 0.
+
+    Returns
+    -------
+    Phi, Q_T : ndarray, shape (n, n)
+    """
+    F = np.asarray(F, dtype=float)
+    n = F.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n], M[:n, n:], M[n:, n:] = -F * T, np.asarray(Q, dtype=float) * T, F.T * T
+    exponential = _expm(M)
+    Phi = exponential[n:, n:].T
+    Q_T = Phi @ exponential[:n, n:]
+    return Phi, (Q_T + Q_T.T) / 2.0
+
+
+def sampled_kalman_gain(
+    A: np.ndarray, Q: np.ndarray, R: np.ndarray, T: float, C: np.ndarray = AXIS_C
+) -> np.ndarray:
+    """Steady-state Kalman gain of one axis measured every ``T`` (filtered form).
+
+    The continuous design (4.48) weighs process noise of intensity ``Q`` against
+    measurement noise of intensity ``R``; sampled every ``T`` that is the process noise
+    ``Q_T`` of :func:`sampled_noise` per period and the measurement-noise covariance
+    ``R / T`` (white noise averaged over ``T``).  The prior covariance ``P`` solves the
+    discrete Riccati equation ``P = Phi (P - P C^T (C P C^T + R/T)^-1 C P) Phi^T + Q_T``,
+    iterated from ``Q_T`` (NumPy only, for the FMUs); the gain is
+    ``K = P C^T (C P C^T + R/T)^-1``: ``x+ = x- + K (y - C x-)``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    Q : array_like, shape (n, n)
+        Process-noise intensity.
+    R : array_like, shape (p, p)
+        Measurement-noise intensity.
+    T : float
+        Measurement period [s].
+    C : array_like, shape (p, n)
+
+    Returns
+    -------
+    K : ndarray, shape (n, p)
+    """
+    Phi, Q_T = sampled_noise(A, Q, T)
+    C = np.asarray(C, dtype=float)
+    R_T = np.asarray(R, dtype=float) / T
+    P = Q_T
+    for _ in range(_RICCATI_ITERATIONS):
+        K = P @ C.T @ np.linalg.inv(C @ P @ C.T + R_T)
+        posterior = P - K @ C @ P
+        following = Phi @ posterior @ Phi.T + Q_T
+        following = (following + following.T) / 2.0
+        if np.max(np.abs(following - P)) <= _RICCATI_TOLERANCE * np.max(np.abs(P)):
+            return following @ C.T @ np.linalg.inv(C @ following @ C.T + R_T)
+        P = following
+    raise ValueError(f"the sampled Riccati equation did not converge for period {T} s")
 
 
 def delay_steps(delay: float, h: float, name: str = "camera_delay") -> int:
@@ -111,6 +196,68 @@ def delay_steps(delay: float, h: float, name: str = "camera_delay") -> int:
 
 def _floats(matrix: np.ndarray) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(float(v) for v in row) for row in matrix)
+
+
+class SampledKalmanEstimator:
+    """Kalman filter of one axis for a measurement taken every camera period (6.2).
+
+    The estimator (4.48) applies its continuous gain at every step to the held camera
+    angle, as if the angle of the last frame were still the present one.  Run at the
+    capture instant (:class:`DelayCompensatedEstimator`), this filter instead corrects
+    the estimate once per frame, at the instant the frame was taken, with the gain of
+    :func:`sampled_kalman_gain` for the design weights of (4.48), and between frames
+    advances it with the exact zero-order-hold model and the input.
+
+    Parameters
+    ----------
+    A : array_like, shape (4, 4)
+        Axis model of (4.42).
+    B : array_like, shape (4, 1)
+        Input matrix for the motor voltage [V].
+    K : array_like, shape (4, 2)
+        Gain for the outputs (angle [rad], cart position [m]) at a frame.
+
+    Attributes
+    ----------
+    angle, angle_rate, position, velocity : float
+        Current estimate [rad, rad/s, m, m/s].
+    """
+
+    def __init__(self, A, B, K):
+        self._A = np.asarray(A, dtype=float).reshape(4, 4)
+        self._B = np.asarray(B, dtype=float).reshape(4, 1)
+        self._gain = _floats(np.asarray(K, dtype=float).reshape(4, 2))
+        self._h = 0.0
+        self._rows: tuple[tuple[float, ...], ...] = ()  # [Phi | Gamma] over h
+        self.reset()
+
+    def reset(self) -> None:
+        """Set the estimate to the upright equilibrium at the table centre."""
+        self.angle = 0.0
+        self.angle_rate = 0.0
+        self.position = 0.0
+        self.velocity = 0.0
+
+    def correct(self, angle: float, position: float) -> None:
+        """Correct the estimate with the frame taken now: ``x += K (y - C x)`` [rad, m]."""
+        e_angle, e_position = angle - self.angle, position - self.position
+        (k00, k01), (k10, k11), (k20, k21), (k30, k31) = self._gain
+        self.angle += k00 * e_angle + k01 * e_position
+        self.angle_rate += k10 * e_angle + k11 * e_position
+        self.position += k20 * e_angle + k21 * e_position
+        self.velocity += k30 * e_angle + k31 * e_position
+
+    def update(self, u: float, angle: float, position: float, h: float) -> None:
+        """Advance by ``h`` [s] with ``u`` [V] (the measurement enters by :meth:`correct`)."""
+        if h != self._h:
+            Phi, Gamma = zero_order_hold(self._A, self._B, h)
+            self._rows, self._h = _floats(np.hstack((Phi, Gamma))), h
+        a, b, c, d = self.angle, self.angle_rate, self.position, self.velocity
+        r0, r1, r2, r3 = self._rows
+        self.angle = r0[0] * a + r0[1] * b + r0[2] * c + r0[3] * d + r0[4] * u
+        self.angle_rate = r1[0] * a + r1[1] * b + r1[2] * c + r1[3] * d + r1[4] * u
+        self.position = r2[0] * a + r2[1] * b + r2[2] * c + r2[3] * d + r2[4] * u
+        self.velocity = r3[0] * a + r3[1] * b + r3[2] * c + r3[3] * d + r3[4] * u
 
 
 class DelayCompensatedEstimator:
@@ -145,10 +292,10 @@ class DelayCompensatedEstimator:
         The estimator (4.48) running at ``t - delay``.
     """
 
-    def __init__(self, A, B, L, delay: float, period: float):
+    def __init__(self, A, B, K, delay: float, period: float):
         self._A = np.asarray(A, dtype=float).reshape(4, 4)
         self._B = np.asarray(B, dtype=float).reshape(4, 1)
-        self.delayed = AxisEstimator(self._A, self._B, L)
+        self.delayed = SampledKalmanEstimator(self._A, self._B, K)
         if not delay >= 0.0:
             raise ValueError(f"camera delay must be >= 0, got {delay}")
         if not period > 0.0:
@@ -216,6 +363,8 @@ class DelayCompensatedEstimator:
         inputs.append(u)  # drops u(t - delay - h): slot 0 is now u(t - delay)
         positions.append(position)
         delayed = self.delayed
+        if not self._phase:  # the frame visible now was taken at the delayed instant
+            delayed.correct(angle, positions[0])
         delayed.update(inputs[0], angle, positions[0], h)
         phase = self._phase + 1
         if phase == self._frame_steps:  # a capture instant: this frame is visible next step
@@ -249,16 +398,30 @@ class DelayCompensatedEstimator:
 
 
 def delay_compensated_estimators(
-    L, plant: NominalPlant = NOMINAL_PLANT, delay: float = 0.008, period: float = 0.008
+    plant: NominalPlant = NOMINAL_PLANT,
+    delay: float = 0.008,
+    period: float = 0.008,
+    Q_diag=ESTIMATOR_WEIGHTS["Q_diag"],
+    R_diag=ESTIMATOR_WEIGHTS["R_diag"],
 ) -> tuple[DelayCompensatedEstimator, DelayCompensatedEstimator]:
-    """The x-axis and y-axis predictors for the (8, 4) gain ``L`` (4.48).
+    """The x-axis and y-axis predictors, each with the Kalman gain for frames every ``period``.
 
     The counterpart of :func:`controllers.estimator.axis_estimators`; ``delay`` and
-    ``period`` [s] are the camera's, 8 ms each in 6.2.
+    ``period`` [s] are the camera's, 8 ms each in 6.2.  ``Q_diag`` (8, state order of
+    (4.42)) and ``R_diag`` (4: psi, x, vartheta, y) are the noise intensities
+    :func:`controllers.estimator.design_estimator` designs (4.48) with, by default the
+    thesis's.
     """
-    A_x, B_x = axis_matrices(plant.tau_x, plant.K_x, plant.l, plant.g)
-    A_y, B_y = axis_matrices(plant.tau_y, plant.K_y, plant.l, plant.g)
-    return (
-        DelayCompensatedEstimator(A_x, B_x, axis_gain(L, 0), delay, period),
-        DelayCompensatedEstimator(A_y, B_y, axis_gain(L, 1), delay, period),
-    )
+    if not period > 0.0:
+        raise ValueError(f"camera period must be > 0, got {period}")
+    Q = np.diag(np.asarray(Q_diag, dtype=float))
+    R = np.diag(np.asarray(R_diag, dtype=float))
+    estimators = []
+    for axis, (tau, K_motor) in enumerate(((plant.tau_x, plant.K_x), (plant.tau_y, plant.K_y))):
+        A, B = axis_matrices(tau, K_motor, plant.l, plant.g)
+        axis_states, axis_outputs = slice(4 * axis, 4 * axis + 4), slice(2 * axis, 2 * axis + 2)
+        K = sampled_kalman_gain(
+            A, Q[axis_states, axis_states], R[axis_outputs, axis_outputs], period
+        )
+        estimators.append(DelayCompensatedEstimator(A, B, K, delay, period))
+    return tuple(estimators)
