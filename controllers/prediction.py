@@ -238,6 +238,10 @@ class SampledKalmanEstimator:
         self.position = 0.0
         self.velocity = 0.0
 
+    def start(self, angle: float, position: float) -> None:
+        """Take the first frame [rad, m] as the measured states (their prior is unknown)."""
+        self.angle, self.position = angle, position
+
     def correct(self, angle: float, position: float) -> None:
         """Correct the estimate with the frame taken now: ``x += K (y - C x)`` [rad, m]."""
         e_angle, e_position = angle - self.angle, position - self.position
@@ -304,6 +308,7 @@ class DelayCompensatedEstimator:
         self._h = 0.0
         self._frame_steps = 1  # steps per camera period
         self._phase = 0  # steps of the delayed instant since its frame's capture
+        self._to_first = 0  # steps until the delayed instant is 0, the first frame's capture
         self._inputs: deque[float] = deque()
         self._positions: deque[float] = deque()
         self._rows: tuple[tuple[float, ...], ...] = ()  # Phi^N
@@ -341,6 +346,7 @@ class DelayCompensatedEstimator:
         self._rows = _floats(np.linalg.matrix_power(Phi, steps))
         self._inputs = deque([0.0] * (steps + 1), maxlen=steps + 1)
         self._positions = deque([float(position)] * (steps + 1), maxlen=steps + 1)
+        self._to_first = steps + 1
         self._h = h
 
     def update(self, u: float, angle: float, position: float, h: float) -> None:
@@ -363,7 +369,11 @@ class DelayCompensatedEstimator:
         inputs.append(u)  # drops u(t - delay - h): slot 0 is now u(t - delay)
         positions.append(position)
         delayed = self.delayed
-        if not self._phase:  # the frame visible now was taken at the delayed instant
+        if self._to_first:  # no frame taken yet at the delayed instant (t < delay)
+            self._to_first -= 1
+            if not self._to_first:  # the first frame, taken at 0, is visible now
+                delayed.start(angle, positions[0])
+        elif not self._phase:  # the frame visible now was taken at the delayed instant
             delayed.correct(angle, positions[0])
         delayed.update(inputs[0], angle, positions[0], h)
         phase = self._phase + 1
