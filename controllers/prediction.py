@@ -6,9 +6,11 @@ measurement is the frame captured at ``floor((t - delay) / period) * period``.  
 the delayed time ``tau = t - delay`` that is an undelayed sample-and-hold.  The
 prediction stage therefore
 
-1. runs the estimator (4.48) of each axis at ``tau``: it advances with the input and the
-   cart position of ``tau`` (both kept in fixed-size histories) and the measurement
-   visible now, which belongs to ``tau``;
+1. runs a Kalman filter of each axis at ``tau`` (:class:`SampledKalmanEstimator`): it
+   advances with the input of ``tau`` (kept in a fixed-size history) and, once per frame,
+   at the frame's capture instant, corrects with the frame and the cart position of that
+   instant (also kept) by the steady-state gain for measurements every ``period``
+   (:func:`sampled_kalman_gain`, designed from the noise intensities of (4.48));
 2. brings its estimate from ``tau`` to the present with the design model (4.42) and the
    inputs applied since:
    ``x(t) = Phi^N xhat(tau) + sum_k Phi^(N-1-k) Gamma u(tau + k h)``, ``N = delay / h``,
@@ -40,9 +42,13 @@ from pendulum3d.controllers.estimator import AXIS_C, NOMINAL_PLANT, design_estim
 from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices
 
 __all__ = [
+    "ESTIMATOR_WEIGHTS",
     "DelayCompensatedEstimator",
+    "SampledKalmanEstimator",
     "delay_compensated_estimators",
     "delay_steps",
+    "sampled_kalman_gain",
+    "sampled_noise",
     "zero_order_hold",
 ]
 
@@ -251,8 +257,8 @@ class SampledKalmanEstimator:
         self.position += k20 * e_angle + k21 * e_position
         self.velocity += k30 * e_angle + k31 * e_position
 
-    def update(self, u: float, angle: float, position: float, h: float) -> None:
-        """Advance by ``h`` [s] with ``u`` [V] (the measurement enters by :meth:`correct`)."""
+    def update(self, u: float, h: float) -> None:
+        """Advance by ``h`` [s] with ``u`` [V] held (the frames enter by :meth:`correct`)."""
         if h != self._h:
             Phi, Gamma = zero_order_hold(self._A, self._B, h)
             self._rows, self._h = _floats(np.hstack((Phi, Gamma))), h
@@ -265,7 +271,7 @@ class SampledKalmanEstimator:
 
 
 class DelayCompensatedEstimator:
-    """The estimator (4.48) of one axis at the capture instant, predicted to the present.
+    """The Kalman filter of one axis at the capture instant, predicted to the present.
 
     A drop-in replacement of :class:`controllers.estimator.AxisEstimator`: the control
     laws read ``angle``, ``angle_rate``, ``position``, ``velocity`` (here the predicted
@@ -277,8 +283,8 @@ class DelayCompensatedEstimator:
         Axis model of (4.42) (:func:`controllers.linear_model.axis_matrices`).
     B : array_like, shape (4, 1)
         Input matrix for the motor voltage [V].
-    L : array_like, shape (4, 2)
-        Estimator gain of the axis (4.48).
+    K : array_like, shape (4, 2)
+        Gain of the axis for one frame (:func:`sampled_kalman_gain`).
     delay, period : float
         Camera delay from capture to visible measurement and sampling period [s] (6.2);
         whole multiples of the step the law is called with.  Frames are captured at
@@ -292,8 +298,8 @@ class DelayCompensatedEstimator:
     captured_angle : float
         The delayed estimate of the angle at the capture instant of the frame visible
         now [rad] (see :meth:`present_measurement`).
-    delayed : AxisEstimator
-        The estimator (4.48) running at ``t - delay``.
+    delayed : SampledKalmanEstimator
+        The Kalman filter running at ``t - delay``.
     """
 
     def __init__(self, A, B, K, delay: float, period: float):
@@ -375,7 +381,7 @@ class DelayCompensatedEstimator:
                 delayed.start(angle, positions[0])
         elif not self._phase:  # the frame visible now was taken at the delayed instant
             delayed.correct(angle, positions[0])
-        delayed.update(inputs[0], angle, positions[0], h)
+        delayed.update(inputs[0], h)
         phase = self._phase + 1
         if phase == self._frame_steps:  # a capture instant: this frame is visible next step
             phase = 0

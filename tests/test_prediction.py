@@ -7,13 +7,18 @@ import xml.etree.ElementTree as ElementTree
 
 import numpy as np
 import pytest
+import scipy.integrate
 import scipy.linalg
 
-from pendulum3d.controllers.estimator import design_estimator
+from pendulum3d.controllers.estimator import AXIS_C
 from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices
 from pendulum3d.controllers.prediction import (
+    ESTIMATOR_WEIGHTS,
     DelayCompensatedEstimator,
+    SampledKalmanEstimator,
     delay_steps,
+    sampled_kalman_gain,
+    sampled_noise,
     zero_order_hold,
 )
 from pendulum3d.controllers.registry import CONTROLLERS
@@ -36,9 +41,15 @@ def _augmented_step(A: np.ndarray, B: np.ndarray, h: float) -> np.ndarray:
     return scipy.linalg.expm(M * h)
 
 
-def _x_axis():
+def _x_weights() -> tuple[np.ndarray, np.ndarray]:
+    """The (4.48) noise intensities of the x axis: (psi, psi', x, x') and (psi, x)."""
+    Q = np.diag(np.asarray(ESTIMATOR_WEIGHTS["Q_diag"], dtype=float)[:4])
+    return Q, np.diag(np.asarray(ESTIMATOR_WEIGHTS["R_diag"], dtype=float)[:2])
+
+
+def _x_axis(period: float = 0.008):
     A, B = axis_matrices(PLANT.tau_x, PLANT.K_x, PLANT.l, PLANT.g)
-    return A, B, design_estimator(PLANT)[:4, :2]
+    return A, B, sampled_kalman_gain(A, *_x_weights(), period)
 
 
 def _delayed_state(estimator: DelayCompensatedEstimator) -> np.ndarray:
@@ -73,6 +84,55 @@ def test_delay_must_be_whole_steps():
         estimator.update(0.0, 0.0, 0.0, H)
 
 
+def test_sampled_noise_is_the_integral_of_the_continuous_noise():
+    """Van Loan's ``Q_T`` against the integral of ``exp(A s) Q exp(A s)^T`` (SciPy)."""
+    A, _, _ = _x_axis()
+    Q, _ = _x_weights()
+    Phi, Q_T = sampled_noise(A, Q, 0.008)
+    integral, _ = scipy.integrate.quad_vec(
+        lambda s: scipy.linalg.expm(A * s) @ Q @ scipy.linalg.expm(A * s).T, 0.0, 0.008
+    )
+    np.testing.assert_allclose(Phi, scipy.linalg.expm(A * 0.008), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Q_T, integral, rtol=1e-9, atol=1e-12 * np.abs(integral).max())
+
+
+@pytest.mark.parametrize("period", [0.001, 0.008, 0.04])
+def test_frame_gain_is_the_steady_state_kalman_gain(period):
+    """The Riccati iteration against SciPy's solution of the discrete Riccati equation,
+    and the filter it gives is stable (the error ``Phi (I - K C)`` contracts)."""
+    A, _, K = _x_axis(period)
+    Q, R = _x_weights()
+    Phi, Q_T = sampled_noise(A, Q, period)
+    P = scipy.linalg.solve_discrete_are(Phi.T, AXIS_C.T, Q_T, R / period)
+    expected = P @ AXIS_C.T @ np.linalg.inv(AXIS_C @ P @ AXIS_C.T + R / period)
+    np.testing.assert_allclose(K, expected, rtol=1e-9, atol=1e-12)
+    assert max(abs(np.linalg.eigvals(Phi @ (np.eye(4) - K @ AXIS_C)))) < 1.0
+
+
+def test_kalman_filter_error_follows_the_sampled_error_dynamics():
+    """Linear axis (4.42), frames every 8 ms without noise, a random input: the filter
+    takes the first frame's angle and cart position as they are, and from then on its
+    error after each frame is ``((I - K C) exp(A T))^j e_0`` (SciPy), whatever the input."""
+    A, B, K = _x_axis()
+    plant_step = _augmented_step(A, B, H)
+    x = np.array([math.radians(1.72), 0.1, 0.02, 0.0])
+    kalman = SampledKalmanEstimator(A, B, K)
+    kalman.start(x[0], x[2])
+    assert (kalman.angle, kalman.position) == (x[0], x[2]) and kalman.angle_rate == 0.0
+    error = np.array([0.0, 0.1, 0.0, 0.0])
+    frame = (np.eye(4) - K @ AXIS_C) @ scipy.linalg.expm(A * 0.008)
+    rng = np.random.default_rng(5)
+    for k in range(1, 321):
+        u = float(rng.normal(0.0, 2.0))
+        kalman.update(u, H)
+        x = (plant_step @ np.append(x, u))[:4]
+        if k % 8 == 0:
+            kalman.correct(x[0], x[2])
+            error = frame @ error
+            estimate = [kalman.angle, kalman.angle_rate, kalman.position, kalman.velocity]
+            np.testing.assert_allclose(x - estimate, error, rtol=0, atol=1e-11)
+
+
 @pytest.mark.parametrize("delay", [0.0, 0.001, 0.008, 0.04])
 def test_prediction_is_the_exact_propagation_of_the_delayed_estimate(delay):
     """After every step: prediction = expm steps of the delayed estimate with the inputs
@@ -103,7 +163,12 @@ class _PerfectEstimator:
         self.history, self.lag = history, delay_steps
         self.angle, self.angle_rate, self.position, self.velocity = history[0]  # t = -delay
 
-    def update(self, u: float, angle: float, position: float, h: float) -> None:
+    def start(self, angle: float, position: float) -> None:
+        pass  # the state is known
+
+    correct = start
+
+    def update(self, u: float, h: float) -> None:
         # called at step t before the plant steps: the state at t - delay + h
         state = self.history[len(self.history) - self.lag]
         self.angle, self.angle_rate, self.position, self.velocity = (float(v) for v in state)
@@ -190,9 +255,6 @@ def test_without_prediction_the_law_is_unchanged(controller):
     expected = [law.step(*values, H) for values in inputs]
     assert _outputs(shell, inputs) == expected  # bit-identical
     assert np.ptp(np.array(expected)) > 1.0  # [V]: the law acted
-    if controller != "pid":  # PID's angle loops take the prediction, not the measurement
-        # with zero delay the prediction stage is the identity, to the bit
-        assert _outputs(_shell(controller, predict=True, camera_delay=0.0), inputs) == expected
     delayed = _outputs(_shell(controller, predict=True), inputs)
     assert np.max(np.abs(np.array(delayed) - np.array(expected))) > 1e-3  # [V]
 
