@@ -280,15 +280,18 @@ class EstimatedLaw:
 
     def __init__(self, L, plant: NominalPlant = NOMINAL_PLANT):
         self._x_axis, self._y_axis = axis_estimators(L, plant)
-        self._design = (L, plant)
+        self._plant = plant  # the model the prediction uses (compensate_delay)
         self.delay_compensated = False
 
     def compensate_delay(self, delay: float, period: float) -> None:
-        """Run the estimators at the camera's capture instant and predict to the present.
+        """Filter the frames at their capture instant and predict to the present.
 
         From now on the law acts on the state predicted over the camera delay (thesis 6.2)
-        by :class:`controllers.prediction.DelayCompensatedEstimator`; the estimates start
-        again at the upright equilibrium.
+        by :class:`controllers.prediction.DelayCompensatedEstimator`: per axis a Kalman
+        filter for one frame every ``period``, designed from the default weights of
+        :func:`design_estimator` (the law's gain ``L`` is not used), corrected at each
+        frame's capture instant; the estimates start again at the upright equilibrium and
+        take the first frame's angle and cart position as measured.
 
         Parameters
         ----------
@@ -300,7 +303,7 @@ class EstimatedLaw:
             delay_compensated_estimators,
         )
 
-        self._x_axis, self._y_axis = delay_compensated_estimators(self._design[1], delay, period)
+        self._x_axis, self._y_axis = delay_compensated_estimators(self._plant, delay, period)
         self.delay_compensated = True
 
     def _parts(self) -> tuple:
