@@ -60,7 +60,7 @@ def true_angle_run(content: dict) -> dict[str, np.ndarray]:
     from pendulum3d.fmus.glue import on_nanosecond_grid
 
     scenario = load_scenario(content)
-    shells, _ = initialised_shells(scenario)
+    shells = initialised_shells(scenario)
     plant, law = shells["plant"].model, shells["controller"].law
     parameters = shells["reference"].parameters
     h = scenario.step
