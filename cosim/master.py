@@ -686,10 +686,25 @@ class Master:
             instance.read_all(start_time)  # the outputs after initialisation, valid at t0
             if profile:
                 instance.time_calls(timers)
-        # which instances are due in each phase of the cycle of periods
+        # What is due in each phase of the cycle of periods, as ready callables (the loop
+        # runs 1000 times per simulated second, where attribute lookups would add up):
+        # the slow instances' publishing, whether to record, and per due instance in order
+        # (copy_inputs or None without inputs, set_and_step, publish or None if slow).
         cycle = math.lcm(record_every, *(instance.every for instance in instances))
         due = [[i for i in instances if phase % i.every == 0] for phase in range(cycle)]
-        slow_due = [[i for i in phase_due if i.every > 1] for phase_due in due]
+        publishing = [tuple(i.publish for i in phase_due if i.every > 1) for phase_due in due]
+        recording = [phase % record_every == 0 for phase in range(cycle)]
+        stepping = [
+            tuple(
+                (
+                    i.copy_inputs if i.copy_plan or i.typed_plan else None,
+                    i.set_and_step,
+                    i.publish if i.every == 1 else None,
+                )
+                for i in phase_due
+            )
+            for phase_due in due
+        ]
         advance = self._gauss_seidel if self.algorithm == "gauss-seidel" else self._jacobi
         record = recorder.record
 
@@ -732,11 +747,11 @@ class Master:
                     t = start_time + k * h
                     calls.time = t
                     phase = k % cycle
-                    for instance in slow_due[phase]:  # outputs of doStep(t - H, H) valid now
-                        instance.publish(t)
-                    if phase % record_every == 0:
+                    for publish in publishing[phase]:  # outputs of doStep(t - H, H) valid now
+                        publish(t)
+                    if recording[phase]:
                         record(t)
-                    advance(due[phase], t)
+                    advance(stepping[phase], t)
                     steps_done = k + 1
                 if interrupt.requested:
                     raise KeyboardInterrupt
@@ -745,8 +760,8 @@ class Master:
             if n_steps % record_every == 0:  # the last instant, as every other one
                 t_end = start_time + n_steps * h
                 calls.time = t_end
-                for instance in slow_due[n_steps % cycle]:
-                    instance.publish(t_end)
+                for publish in publishing[n_steps % cycle]:
+                    publish(t_end)
                 record(t_end)
         except StopSimulation as stopped:
             stop = stopped.info
@@ -771,24 +786,26 @@ class Master:
         return result(stop, steps_done, wall_time)
 
     @staticmethod
-    def _gauss_seidel(due: list[_Instance], t: float) -> None:
+    def _gauss_seidel(due: tuple, t: float) -> None:
         """Each due instance in order takes the latest outputs, steps, and (if fast)
         publishes at once, for the instances after it in the same macro step."""
-        for instance in due:
-            instance.copy_inputs()
-            instance.set_and_step(t)
-            if instance.every == 1:
-                instance.publish(t)
+        for copy_inputs, set_and_step, publish in due:
+            if copy_inputs is not None:
+                copy_inputs()
+            set_and_step(t)
+            if publish is not None:
+                publish(t)
 
     @staticmethod
-    def _jacobi(due: list[_Instance], t: float) -> None:
+    def _jacobi(due: tuple, t: float) -> None:
         """Every due instance takes the outputs at t and steps; then the fast ones publish."""
-        for instance in due:
-            instance.copy_inputs()
-            instance.set_and_step(t)
-        for instance in due:
-            if instance.every == 1:
-                instance.publish(t)
+        for copy_inputs, set_and_step, _ in due:
+            if copy_inputs is not None:
+                copy_inputs()
+            set_and_step(t)
+        for _, _, publish in due:
+            if publish is not None:
+                publish(t)
 
     def _last_error_text(self, instance_name: str) -> str:
         message = self._log.last_problem.get(instance_name)
