@@ -58,15 +58,8 @@ def read_description(path: Path):
     """
     path = Path(path).resolve()
     require_archive(path)
-    return _read_description(path, path.stat().st_mtime_ns)
-
-
-@lru_cache(maxsize=64)
-def _read_description(path: Path, mtime_ns: int):
-    import fmpy
-
     try:
-        description = fmpy.read_model_description(str(path), validate=False)
+        description = model_description(path)
     except Exception as error:  # noqa: BLE001 - any parse failure is the file's fault
         text = str(error).strip()
         first_line = text.splitlines()[0] if text else type(error).__name__
@@ -74,6 +67,20 @@ def _read_description(path: Path, mtime_ns: int):
     if description.coSimulation is None:
         raise FmuArchiveError("an FMI 2.0 co-simulation FMU")
     return description
+
+
+def model_description(path: Path | str):
+    """fmpy's model description of ``path``, parsed once per file and modification time
+    (the master opens the same FMUs for every case of a study)."""
+    path = Path(path).resolve()
+    return _parsed(path, path.stat().st_mtime_ns)
+
+
+@lru_cache(maxsize=64)
+def _parsed(path: Path, mtime_ns: int):
+    import fmpy
+
+    return fmpy.read_model_description(str(path), validate=False)
 
 
 def parameter_table(description) -> dict[str, Parameter]:

@@ -39,7 +39,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
-import fmpy
 import numpy as np
 
 from pendulum3d.cosim.fmi import (
@@ -56,6 +55,7 @@ from pendulum3d.cosim.fmi import (
     real_array,
     reference_array,
 )
+from pendulum3d.cosim.fmu_archive import model_description
 from pendulum3d.cosim.watchdog import CallRecord, Watchdog
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -613,7 +613,7 @@ class Master:
     # -- preparation ---------------------------------------------------------------------------
     def _open(self, spec: InstanceSpec):
         """Instantiate ``spec``'s FMU, FMI 2.0 or 3.0 (UnsupportedFmuError otherwise)."""
-        description = fmpy.read_model_description(str(spec.path))
+        description = model_description(spec.path)
         check_supported(description, Path(spec.path))
         instance_class = Fmu3Instance if description.fmiVersion == "3.0" else FmuInstance
         return instance_class(spec.path, spec.name, self._on_log, description)
@@ -1037,11 +1037,10 @@ class _InterruptFlag:
 def output_names(specs: Sequence[InstanceSpec]) -> list[str]:
     """The columns a run of ``specs`` records (``time``, ``instance.variable``), read from
     the model descriptions."""
-    import fmpy
 
     names = ["time"]
     for spec in specs:
-        description = fmpy.read_model_description(spec.path)
+        description = model_description(spec.path)
         names += [
             f"{spec.name}.{v.name}"
             for v in description.modelVariables

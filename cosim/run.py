@@ -319,11 +319,10 @@ def our_fmus(scenario: Scenario, fmu_dir: Path | str | None = None) -> dict[str,
 
 def fmu_labels(instances) -> dict[str, str]:
     """Instance -> the FMU that ran it: ``ModelIdentifier (file)``."""
-    import fmpy
+    from pendulum3d.cosim.fmu_archive import model_description
 
     return {
-        spec.name: f"{fmpy.read_model_description(str(spec.path)).coSimulation.modelIdentifier}"
-        f" ({spec.path.name})"
+        spec.name: f"{model_description(spec.path).coSimulation.modelIdentifier} ({spec.path.name})"
         for spec in instances
     }
 
