@@ -229,12 +229,17 @@ def _peak_memory(small_fmus, folder, stop_time) -> tuple[int, _Files, object]:
 
 def test_memory_does_not_grow_with_the_stop_time(small_fmus, tmp_path):
     """100 s and 300 s, a row every 10 ms (10 001 and 30 001 rows of 4 columns, 0.32 and
-    0.96 MB in memory): the same traced peak to 100 kB, blocks of at most 64 rows."""
+    0.96 MB in memory): the same traced peak to within half of the 0.64 MB the extra rows
+    would take if they were kept, blocks of at most 64 rows.
+
+    (The peak itself varies by up to ~0.2 MB from run to run, with whatever the
+    interpreter allocates besides; a recorder that kept its rows would add 0.64 MB.)"""
     _peak_memory(small_fmus, tmp_path / "warm", 1.0)  # one-time caches and imports first
     short, _, _ = _peak_memory(small_fmus, tmp_path / "short", 100.0)
     peak, files, result = _peak_memory(small_fmus, tmp_path / "long", 300.0)
     assert result.stop is None and result.rows == 30_001 and files.largest == 64
-    assert abs(peak - short) < 100_000, (short, peak)
+    held = (30_001 - 10_001) * 4 * 8  # [bytes] the extra rows as float64
+    assert abs(peak - short) < held / 2, (short, peak)
     stored = read_mat(tmp_path / "long" / "results.mat", ["time", "hold.y"])
     np.testing.assert_allclose(stored["time"], 0.01 * np.arange(30_001), atol=1e-9)
     np.testing.assert_allclose(stored["hold.y"], stored["time"], atol=1e-9)  # y(t) = t
