@@ -190,7 +190,32 @@ def _dispatch_log(environment, instance_name, status, category, message) -> None
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
 
 
-class FmuInstance:
+class _FmuCalls:
+    """What the FMI 2.0 and 3.0 instances share: the binary's functions for the hot path
+    (no argtypes: the caller passes ready ctypes arguments), value references by name,
+    and fmpy's calls with their status turned into :class:`FmuError`."""
+
+    name: str
+    variables: dict
+    _library: ctypes.CDLL
+
+    def _function(self, function_name: str):
+        function = getattr(self._library, function_name)
+        function.argtypes, function.restype = None, ctypes.c_int
+        return function
+
+    def value_reference(self, name: str) -> int:
+        """Value reference of variable ``name`` (KeyError if the FMU has none)."""
+        return self.variables[name].valueReference
+
+    def _checked(self, call: str, function, *args, **kwargs):
+        try:
+            return function(*args, **kwargs)
+        except fmpy.fmi1.FMICallException as error:
+            raise FmuError(self.name, call, error.status) from None
+
+
+class FmuInstance(_FmuCalls):
     """One instantiated FMI 2.0 co-simulation FMU.
 
     Parameters
@@ -338,15 +363,6 @@ class FmuInstance:
 
         return set_all_and_step
 
-    def _function(self, function_name: str):
-        function = getattr(self._library, function_name)
-        function.argtypes, function.restype = None, ctypes.c_int
-        return function
-
-    def value_reference(self, name: str) -> int:
-        """Value reference of variable ``name`` (KeyError if the FMU has none)."""
-        return self.variables[name].valueReference
-
     def set_start_values(self, values: dict[str, float | str | bool | int]) -> None:
         """Set parameters and start values by name (before initialisation)."""
         setters = {
@@ -382,12 +398,6 @@ class FmuInstance:
             "fmi2GetReal", self.fmu.getReal, [self.value_reference(n) for n in names]
         )
 
-    def _checked(self, call: str, function, *args, **kwargs):
-        try:
-            return function(*args, **kwargs)
-        except fmpy.fmi1.FMICallException as error:
-            raise FmuError(self.name, call, error.status) from None
-
     def close(self) -> None:
         """terminate, freeInstance and remove the extracted files (errors ignored).
 
@@ -420,7 +430,7 @@ _DO_STEP3 = ctypes.PYFUNCTYPE(
 )  # fmt: skip
 
 
-class Fmu3Instance:
+class Fmu3Instance(_FmuCalls):
     """One instantiated FMI 3.0 co-simulation FMU, with the calls of :class:`FmuInstance`.
 
     Fixed communication steps, scalar variables of every numeric type, Boolean and String
@@ -478,11 +488,6 @@ class Fmu3Instance:
         """The ctypes element type of ``variable``'s values."""
         return _FMI3_CTYPES[variable.type]
 
-    def _function(self, function_name: str):
-        function = getattr(self._library, function_name)
-        function.argtypes, function.restype = None, ctypes.c_int
-        return function
-
     @staticmethod
     def _call_name(direction: str, fmi_type: str) -> str:
         return f"fmi3{direction}{'Int64' if fmi_type == 'Enumeration' else fmi_type}"
@@ -533,10 +538,6 @@ class Fmu3Instance:
 
         return set_and_step
 
-    def value_reference(self, name: str) -> int:
-        """Value reference of variable ``name`` (KeyError if the FMU has none)."""
-        return self.variables[name].valueReference
-
     def set_start_values(self, values: dict[str, float | str | bool | int]) -> None:
         """Set parameters and start values by name (before initialisation)."""
         for name, value in values.items():
@@ -560,12 +561,6 @@ class Fmu3Instance:
         return self._checked(
             "fmi3GetFloat64", self.fmu.getFloat64, [self.value_reference(n) for n in names]
         )
-
-    def _checked(self, call: str, function, *args, **kwargs):
-        try:
-            return function(*args, **kwargs)
-        except fmpy.fmi1.FMICallException as error:
-            raise FmuError(self.name, call, error.status) from None
 
     def close(self) -> None:
         """terminate, freeInstance and remove the extracted files (errors ignored)."""
