@@ -26,6 +26,7 @@ import sys
 import tempfile
 import zipfile
 from collections.abc import Callable, Iterable
+from functools import lru_cache
 from pathlib import Path
 
 import pythonfmu
@@ -81,12 +82,12 @@ def source_digest(source: FmuSource) -> str:
 
     The baked gains are computed from the design code, which is part of the sources, so
     they need not (and, to keep ``cosim run`` from importing python-control, must not) be
-    computed to decide whether to rebuild.
+    computed to decide whether to rebuild.  The files are read again only when one of them
+    changes (modification time or size): a study checks the same FMUs for every case.
     """
-    digest = hashlib.sha256()
-    digest.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
-    digest.update(
-        f"libpython {native.libpython()} compiler {native.c_compiler() is not None}\n".encode()
+    header = (
+        f"pythonfmu {pythonfmu.__version__}\n"
+        f"libpython {native.libpython()} compiler {native.c_compiler() is not None}\n"
     )
     files = [(source.shell_path, Path(source.shell)), *_bundled(source)]
     files += [
@@ -97,19 +98,36 @@ def source_digest(source: FmuSource) -> str:
         (Path(module.__file__), Path(module.__name__))
         for module in (sys.modules[__name__], native, fmudoc)
     ]
+    versions = []
     for path, name in files:
-        digest.update(name.as_posix().encode())
-        digest.update(path.read_bytes())
+        stat = path.stat()
+        versions.append((str(path), name.as_posix(), stat.st_mtime_ns, stat.st_size))
+    return _digest(header, tuple(versions))
+
+
+@lru_cache(maxsize=64)
+def _digest(header: str, files: tuple[tuple[str, str, int, int], ...]) -> str:
+    """SHA-256 of ``header`` and each (file, name inside the FMU) of ``files``."""
+    digest = hashlib.sha256(header.encode())
+    for path, name, _, _ in files:
+        digest.update(name.encode())
+        digest.update(Path(path).read_bytes())
     return digest.hexdigest()
 
 
 def built_digest(fmu_path: Path) -> str | None:
     """The digest stored in a built FMU, or None if absent or unreadable."""
     try:
-        with zipfile.ZipFile(fmu_path) as archive:
-            return archive.read(f"resources/{DIGEST_FILE}").decode().strip()
+        stat = fmu_path.stat()
+        return _built_digest(fmu_path.resolve(), stat.st_mtime_ns, stat.st_size)
     except (OSError, KeyError, zipfile.BadZipFile):
         return None
+
+
+@lru_cache(maxsize=64)
+def _built_digest(fmu_path: Path, mtime_ns: int, size: int) -> str:
+    with zipfile.ZipFile(fmu_path) as archive:
+        return archive.read(f"resources/{DIGEST_FILE}").decode().strip()
 
 
 def _stage(source: FmuSource, staging: Path, baked: dict[str, float], digest: str) -> list[Path]:

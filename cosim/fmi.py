@@ -11,6 +11,7 @@ offer the master the same calls (``reader``, ``stepper``) over typed variables
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import itertools
 import os
@@ -190,6 +191,71 @@ def _dispatch_log(environment, instance_name, status, category, message) -> None
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
 
 
+class Extractions:
+    """Extraction folders of FMU archives, reused by later instances of the same file.
+
+    A study runs hundreds of cases of the same FMUs in one process; unzipping each of them
+    for every case costs more than a tenth of a short run's loop.  A closed instance gives
+    its folder back (:meth:`give_back`) and the next instance of the same archive (path,
+    modification time and size) takes it (:meth:`take`) instead of extracting again.  Two
+    instances alive at once never share a folder, so each still loads its own copy of the
+    binary, as with a fresh extraction.  A folder given back holds what a fresh extraction
+    would as long as the FMU leaves its own resources unchanged (ours and the C FMUs of the
+    tests only read them).  The folders are removed when the archive changes and at the end
+    of the process (:meth:`clear`, also called by :func:`exit_skipping_teardown`).
+    """
+
+    def __init__(self) -> None:
+        self._free: dict[Path, tuple[tuple[int, int], list[str]]] = {}
+        self._lock = threading.Lock()
+
+    def take(self, path: Path) -> str:
+        """A folder holding ``path`` extracted, for one instance."""
+        path = path.resolve()
+        stat = path.stat()
+        version = (stat.st_mtime_ns, stat.st_size)
+        with self._lock:
+            known, folders = self._free.get(path, (version, []))
+            if known != version:  # rebuilt since: its old extractions are of no use
+                for folder in folders:
+                    shutil.rmtree(folder, ignore_errors=True)
+                folders = []
+            self._free[path] = (version, folders)
+            if folders:
+                return folders.pop()
+        folder = tempfile.mkdtemp(prefix=f"cosim-{path.stem}-")
+        fmpy.extract(path, unzipdir=folder)
+        return folder
+
+    def give_back(self, path: Path, folder: str) -> None:
+        """``folder`` (from :meth:`take`) is free again; removed if ``path`` changed since."""
+        path = path.resolve()
+        with self._lock:
+            entry = self._free.get(path)
+            try:
+                stat = path.stat()
+                current = entry is not None and entry[0] == (stat.st_mtime_ns, stat.st_size)
+            except OSError:
+                current = False
+            if current:
+                entry[1].append(folder)
+                return
+        shutil.rmtree(folder, ignore_errors=True)
+
+    def clear(self) -> None:
+        """Remove every free folder."""
+        with self._lock:
+            for _, folders in self._free.values():
+                for folder in folders:
+                    shutil.rmtree(folder, ignore_errors=True)
+            self._free.clear()
+
+
+#: The process's extraction folders (see :class:`Extractions`).
+EXTRACTIONS = Extractions()
+atexit.register(EXTRACTIONS.clear)
+
+
 class _FmuCalls:
     """What the FMI 2.0 and 3.0 instances share: the binary's functions for the hot path
     (no argtypes: the caller passes ready ctypes arguments), value references by name,
@@ -198,6 +264,7 @@ class _FmuCalls:
     name: str
     variables: dict
     _library: ctypes.CDLL
+    _unzip_dir: str
 
     def _function(self, function_name: str):
         function = getattr(self._library, function_name)
@@ -213,6 +280,11 @@ class _FmuCalls:
             return function(*args, **kwargs)
         except fmpy.fmi1.FMICallException as error:
             raise FmuError(self.name, call, error.status) from None
+
+    def remove_files(self) -> None:
+        """Remove the extracted files of an instance stuck in a call (the loaded binary
+        stays mapped); they are never handed out again."""
+        shutil.rmtree(self._unzip_dir, ignore_errors=True)
 
 
 class FmuInstance(_FmuCalls):
@@ -241,8 +313,7 @@ class FmuInstance(_FmuCalls):
         self.name = instance_name
         self.model_description = model_description or fmpy.read_model_description(self.path)
         self.variables = {v.name: v for v in self.model_description.modelVariables}
-        self._unzip_dir = tempfile.mkdtemp(prefix=f"cosim-{instance_name}-")
-        fmpy.extract(self.path, unzipdir=self._unzip_dir)
+        self._unzip_dir = EXTRACTIONS.take(self.path)
         self._log = log
         self._environment = next(_ENVIRONMENTS)
         _LOG_SINKS[self._environment] = self
@@ -399,7 +470,7 @@ class FmuInstance(_FmuCalls):
         )
 
     def close(self) -> None:
-        """terminate, freeInstance and remove the extracted files (errors ignored).
+        """terminate, freeInstance and give the extracted files back (errors ignored).
 
         The shared library stays loaded: a pythonfmu binary leaves Python objects behind
         (e.g. a caught exception's traceback) whose deallocation would jump into the
@@ -414,12 +485,7 @@ class FmuInstance(_FmuCalls):
         except Exception:  # noqa: BLE001
             pass
         _LOG_SINKS.pop(self._environment, None)
-        self.remove_files()
-
-    def remove_files(self) -> None:
-        """Remove the extracted files (also of an instance stuck in a call: the loaded
-        binary stays mapped)."""
-        shutil.rmtree(self._unzip_dir, ignore_errors=True)
+        EXTRACTIONS.give_back(self.path, self._unzip_dir)
 
 
 #: fmi3DoStep(instance, communication point, step size, noSetFMUStatePriorToCurrentPoint,
@@ -453,8 +519,7 @@ class Fmu3Instance(_FmuCalls):
         self.model_description = model_description or fmpy.read_model_description(self.path)
         check_supported(self.model_description, self.path)
         self.variables = {v.name: v for v in self.model_description.modelVariables}
-        self._unzip_dir = tempfile.mkdtemp(prefix=f"cosim-{instance_name}-")
-        fmpy.extract(self.path, unzipdir=self._unzip_dir)
+        self._unzip_dir = EXTRACTIONS.take(self.path)
         self._log = log
         self.fmu = FMU3Slave(
             guid=self.model_description.guid,
@@ -563,13 +628,13 @@ class Fmu3Instance(_FmuCalls):
         )
 
     def close(self) -> None:
-        """terminate, freeInstance and remove the extracted files (errors ignored)."""
+        """terminate, freeInstance and give the extracted files back (errors ignored)."""
         for call in (self.fmu.terminate, self.fmu.freeInstance):
             try:
                 call()
             except Exception:  # noqa: BLE001 - an FMU that failed may refuse to terminate
                 pass
-        shutil.rmtree(self._unzip_dir, ignore_errors=True)
+        EXTRACTIONS.give_back(self.path, self._unzip_dir)
 
 
 def check_supported(description: ModelDescription, path: Path) -> None:
@@ -610,6 +675,7 @@ def exit_skipping_teardown(code: int) -> NoReturn:
     134) after all its work is done.  Every process of this package that may have loaded
     an FMU ends through here, so its exit code says what it did, not how the heap fared.
     """
+    EXTRACTIONS.clear()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

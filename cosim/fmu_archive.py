@@ -35,9 +35,20 @@ class Parameter:
 
 
 def require_archive(path: Path) -> None:
-    """Raise :class:`FmuArchiveError` unless ``path`` is a safe zip with a model description."""
+    """Raise :class:`FmuArchiveError` unless ``path`` is a safe zip with a model description.
+
+    An archive found safe is not read again until its modification time or size changes.
+    """
+    path = Path(path)
     if not path.is_file():
         raise FmuArchiveError("no such file")
+    stat = path.stat()
+    _require_archive(path.resolve(), stat.st_mtime_ns, stat.st_size)
+
+
+@lru_cache(maxsize=64)
+def _require_archive(path: Path, mtime_ns: int, size: int) -> None:
+    """:func:`require_archive` of one version of a file (only a safe one is remembered)."""
     if not zipfile.is_zipfile(path):
         raise FmuArchiveError("not an FMU (not a zip archive)")
     with zipfile.ZipFile(path) as archive:

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from pendulum3d.cosim.fmi import EXTRACTIONS, Extractions
 from pendulum3d.cosim.master import Connection, InstanceSpec, Limit, Master
 
 STEP = 0.001
@@ -73,3 +79,42 @@ def test_limit_stops_the_run(test_fmus):
 def test_step_must_divide_the_periods(test_fmus):
     with pytest.raises(ValueError, match="whole multiple"):
         _run(test_fmus, "gauss-seidel", slow_period=0.0025)
+
+
+def test_extraction_folders_are_reused_but_never_shared(test_fmus, tmp_path):
+    archive = tmp_path / "RampSource.fmu"
+    archive.write_bytes(test_fmus["RampSource"].read_bytes())
+    extractions = Extractions()
+    first, second = extractions.take(archive), extractions.take(archive)
+    assert first != second  # two live instances: two copies of the binary
+    assert (Path(first) / "modelDescription.xml").is_file()
+    extractions.give_back(archive, first)
+    assert extractions.take(archive) == first  # a closed instance's folder, not unzipped again
+    extractions.give_back(archive, first)
+    stat = archive.stat()
+    os.utime(archive, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))  # "rebuilt"
+    third = extractions.take(archive)
+    assert third not in (first, second) and not Path(first).exists()
+    extractions.give_back(archive, third)
+    extractions.clear()
+    assert not Path(third).exists()
+
+
+def test_runs_on_reused_extractions_equal_the_first(test_fmus):
+    first = _run(test_fmus, "gauss-seidel")
+    assert EXTRACTIONS._free[test_fmus["SampleHold"].resolve()][1]  # given back, not removed
+    again = _run(test_fmus, "gauss-seidel")
+    for name, values in first.columns.items():
+        np.testing.assert_array_equal(again.columns[name], values, err_msg=name)
+
+
+def test_a_run_leaves_no_extraction_behind(tmp_path):
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    completed = subprocess.run(
+        [sys.executable, "-m", "pendulum3d.cosim.cli", "run", "regulation", "--stop-time",
+         "0.05", "--out", str(tmp_path / "out")],
+        capture_output=True, text=True, env={**os.environ, "TMPDIR": str(scratch)},
+    )  # fmt: skip
+    assert completed.returncode == 0, completed.stderr
+    assert list(scratch.iterdir()) == []
