@@ -42,28 +42,45 @@ def servo_matrices(omega: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([[0.0, 1.0], [-(omega**2), 0.0]]), np.array([[0.0], [1.0]])
 
 
-def augmented_matrices(
-    plant: NominalPlant = NOMINAL_PLANT, omega: float = OMEGA
+def servo_augmented(
+    A_tilde: np.ndarray, B_tilde: np.ndarray, plant: NominalPlant = NOMINAL_PLANT
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``A_bar``, ``B_bar`` of (4.98): the servo-compensators of x and y, then (4.42).
+    """``A_bar``, ``B_bar`` of (4.35)/(4.36): a servo-compensator on x and on y, then (4.42).
+
+    Parameters
+    ----------
+    A_tilde : array_like, shape (q, q)
+    B_tilde : array_like, shape (q, 1)
+        Servo-compensator of one axis (4.34), driven by that axis's cart position.
+    plant : NominalPlant
 
     Returns
     -------
-    A_bar : ndarray, shape (12, 12)
-        ``[[A~ (x2, block diagonal), B~ C], [0, A]]`` of (4.35)/(4.36), no disturbance.
-    B_bar : ndarray, shape (12, 2)
+    A_bar : ndarray, shape (2 q + 8, 2 q + 8)
+        ``[[A~ (x2, block diagonal), B~ C], [0, A]]``, no disturbance: the servo states
+        of x, then of y, then the plant state of (4.42).
+    B_bar : ndarray, shape (2 q + 8, 2)
     """
     A, B, _ = plant_matrices(plant)
-    A_tilde, B_tilde = servo_matrices(omega)
-    A_bar = np.zeros((12, 12))
-    B_bar = np.zeros((12, 2))
+    order = A_tilde.shape[0]
+    servo_states = 2 * order
+    A_bar = np.zeros((servo_states + 8, servo_states + 8))
+    B_bar = np.zeros((servo_states + 8, 2))
     for axis in (0, 1):
-        servo = slice(2 * axis, 2 * axis + 2)
+        servo = slice(order * axis, order * (axis + 1))
         A_bar[servo, servo] = A_tilde
-        A_bar[servo, 4:] = B_tilde @ POSITION_C[axis : axis + 1]
-    A_bar[4:, 4:] = A
-    B_bar[4:] = B
+        A_bar[servo, servo_states:] = B_tilde @ POSITION_C[axis : axis + 1]
+    A_bar[servo_states:, servo_states:] = A
+    B_bar[servo_states:] = B
     return A_bar, B_bar
+
+
+def augmented_matrices(
+    plant: NominalPlant = NOMINAL_PLANT, omega: float = OMEGA
+) -> tuple[np.ndarray, np.ndarray]:
+    """``A_bar`` (12, 12), ``B_bar`` (12, 2) of (4.98): :func:`servo_augmented` with the
+    servo-compensator (4.96)/(4.97) of the circle at ``omega`` [rad/s]."""
+    return servo_augmented(*servo_matrices(omega), plant)
 
 
 def design_robust_tracking(

@@ -32,8 +32,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from pendulum3d.controllers.estimator import NOMINAL_PLANT, EstimatedLaw, design_estimator
-from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices, plant_matrices
-from pendulum3d.controllers.state_feedback import ESTIMATOR_Q_DIAG, ESTIMATOR_R_DIAG, POSITION_C
+from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices
+from pendulum3d.controllers.robust_tracking import servo_augmented
+from pendulum3d.controllers.state_feedback import ESTIMATOR_Q_DIAG, ESTIMATOR_R_DIAG
 
 #: Number of angular velocities of the gain schedule, 0 to ``omega_max`` evenly.
 N_OMEGA = 17
@@ -79,26 +80,10 @@ def servo_matrices(omega: float) -> tuple[np.ndarray, np.ndarray]:
 def augmented_matrices(
     plant: NominalPlant = NOMINAL_PLANT, omega: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``A_bar``, ``B_bar`` of (4.35)/(4.36) with the servo-compensators of x and y.
-
-    Returns
-    -------
-    A_bar : ndarray, shape (14, 14)
-        ``[[A~ (x2, block diagonal), B~ C], [0, A]]``, state order of :data:`Q_DIAG`.
-    B_bar : ndarray, shape (14, 2)
-    """
-    A, B, _ = plant_matrices(plant)
-    A_tilde, B_tilde = servo_matrices(omega)
-    servo_states = 2 * SERVO_ORDER
-    A_bar = np.zeros((N_STATES, N_STATES))
-    B_bar = np.zeros((N_STATES, 2))
-    for axis in (0, 1):
-        servo = slice(SERVO_ORDER * axis, SERVO_ORDER * (axis + 1))
-        A_bar[servo, servo] = A_tilde
-        A_bar[servo, servo_states:] = B_tilde @ POSITION_C[axis : axis + 1]
-    A_bar[servo_states:, servo_states:] = A
-    B_bar[servo_states:] = B
-    return A_bar, B_bar
+    """``A_bar`` (14, 14), ``B_bar`` (14, 2) of (4.35)/(4.36) with the servo-compensators
+    of x and y (:func:`controllers.robust_tracking.servo_augmented`), state order of
+    :data:`Q_DIAG`."""
+    return servo_augmented(*servo_matrices(omega), plant)
 
 
 def omega_grid(omega_max: float = OMEGA_MAX) -> np.ndarray:
