@@ -162,7 +162,24 @@ def axis_estimators(
     return AxisEstimator(A_x, B_x, axis_gain(L, 0)), AxisEstimator(A_y, B_y, axis_gain(L, 1))
 
 
-class AxisEstimator:
+class AxisState:
+    """The state estimate of one axis of (4.42), as the control laws read it.
+
+    Attributes
+    ----------
+    angle, angle_rate, position, velocity : float
+        [rad, rad/s, m, m/s].
+    """
+
+    def reset(self) -> None:
+        """Set the estimate to the upright equilibrium at the table centre."""
+        self.angle = 0.0
+        self.angle_rate = 0.0
+        self.position = 0.0
+        self.velocity = 0.0
+
+
+class AxisEstimator(AxisState):
     """Full-order estimator of one axis (4.48), y = (angle, position).
 
     xhat' = A xhat + B u + L (y - C xhat).
@@ -195,13 +212,6 @@ class AxisEstimator:
         self._h = 0.0
         self._rows: tuple[tuple[float, ...], ...] = ()
         self.reset()
-
-    def reset(self) -> None:
-        """Set the estimate to the upright equilibrium at the table centre."""
-        self.angle = 0.0
-        self.angle_rate = 0.0
-        self.position = 0.0
-        self.velocity = 0.0
 
     def update(self, u: float, angle: float, position: float, h: float) -> None:
         """Advance the estimate by ``h`` [s] with ``u`` [V] and the measurement held.

@@ -38,7 +38,7 @@ from operator import mul
 
 import numpy as np
 
-from pendulum3d.controllers.estimator import AXIS_C, NOMINAL_PLANT, design_estimator
+from pendulum3d.controllers.estimator import AXIS_C, NOMINAL_PLANT, AxisState, design_estimator
 from pendulum3d.controllers.linear_model import NominalPlant, axis_matrices
 
 __all__ = [
@@ -204,7 +204,7 @@ def _floats(matrix: np.ndarray) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(float(v) for v in row) for row in matrix)
 
 
-class SampledKalmanEstimator:
+class SampledKalmanEstimator(AxisState):
     """Kalman filter of one axis for a measurement taken every camera period (6.2).
 
     The estimator (4.48) applies its continuous gain at every step to the held camera
@@ -237,13 +237,6 @@ class SampledKalmanEstimator:
         self._rows: tuple[tuple[float, ...], ...] = ()  # [Phi | Gamma] over h
         self.reset()
 
-    def reset(self) -> None:
-        """Set the estimate to the upright equilibrium at the table centre."""
-        self.angle = 0.0
-        self.angle_rate = 0.0
-        self.position = 0.0
-        self.velocity = 0.0
-
     def start(self, angle: float, position: float) -> None:
         """Take the first frame [rad, m] as the measured states (their prior is unknown)."""
         self.angle, self.position = angle, position
@@ -270,7 +263,7 @@ class SampledKalmanEstimator:
         self.velocity = r3[0] * a + r3[1] * b + r3[2] * c + r3[3] * d + r3[4] * u
 
 
-class DelayCompensatedEstimator:
+class DelayCompensatedEstimator(AxisState):
     """The Kalman filter of one axis at the capture instant, predicted to the present.
 
     A drop-in replacement of :class:`controllers.estimator.AxisEstimator`: the control
@@ -327,10 +320,7 @@ class DelayCompensatedEstimator:
         self._inputs.clear()
         self._positions.clear()
         self._h = 0.0
-        self.angle = 0.0
-        self.angle_rate = 0.0
-        self.position = 0.0
-        self.velocity = 0.0
+        super().reset()
         self.captured_angle = 0.0
 
     def _prepare(self, h: float, position: float) -> None:

@@ -266,6 +266,22 @@ class _FmuCalls:
     _library: ctypes.CDLL
     _unzip_dir: str
 
+    def _open(
+        self,
+        path: Path | str,
+        instance_name: str,
+        log: Callable[[LogMessage], None] | None,
+        model_description: ModelDescription | None,
+    ) -> None:
+        """What both instances do first: read the description, check it, extract."""
+        self.path = Path(path)
+        self.name = instance_name
+        self.model_description = model_description or fmpy.read_model_description(self.path)
+        check_supported(self.model_description, self.path)
+        self.variables = {v.name: v for v in self.model_description.modelVariables}
+        self._unzip_dir = EXTRACTIONS.take(self.path)
+        self._log = log
+
     def _function(self, function_name: str):
         function = getattr(self._library, function_name)
         function.argtypes, function.restype = None, ctypes.c_int
@@ -309,12 +325,7 @@ class FmuInstance(_FmuCalls):
         log: Callable[[LogMessage], None] | None = None,
         model_description: ModelDescription | None = None,
     ):
-        self.path = Path(path)
-        self.name = instance_name
-        self.model_description = model_description or fmpy.read_model_description(self.path)
-        self.variables = {v.name: v for v in self.model_description.modelVariables}
-        self._unzip_dir = EXTRACTIONS.take(self.path)
-        self._log = log
+        self._open(path, instance_name, log, model_description)
         self._environment = next(_ENVIRONMENTS)
         _LOG_SINKS[self._environment] = self
         self._callbacks = fmi2CallbackFunctions()
@@ -514,13 +525,7 @@ class Fmu3Instance(_FmuCalls):
         log: Callable[[LogMessage], None] | None = None,
         model_description: ModelDescription | None = None,
     ):
-        self.path = Path(path)
-        self.name = instance_name
-        self.model_description = model_description or fmpy.read_model_description(self.path)
-        check_supported(self.model_description, self.path)
-        self.variables = {v.name: v for v in self.model_description.modelVariables}
-        self._unzip_dir = EXTRACTIONS.take(self.path)
-        self._log = log
+        self._open(path, instance_name, log, model_description)
         self.fmu = FMU3Slave(
             guid=self.model_description.guid,
             unzipDirectory=self._unzip_dir,
