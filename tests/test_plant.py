@@ -54,6 +54,15 @@ def test_linearization_sees_the_table_inclination():
     assert B[1, 0] == pytest.approx(B_level[1, 0] * math.cos(0.1), rel=1e-7)
 
 
+def test_linearization_about_the_hanging_pendulum_flips_the_gravity_terms():
+    """About psi = pi (hanging in the x-z plane) gravity restores instead of tipping:
+    the g/l entry of (4.42) changes sign, the input's effect on psi too."""
+    A_up, B_up = linearize(PendulumParameters())
+    A_down, B_down = linearize(PendulumParameters(), state=[math.pi] + [0.0] * 7)
+    assert A_down[1, 0] == pytest.approx(-A_up[1, 0], rel=1e-6)
+    assert B_down[1, 0] == pytest.approx(-B_up[1, 0], rel=1e-6)
+
+
 def test_linearize_rejects_a_wrong_state_length():
     with pytest.raises(ValueError, match="8 elements"):
         linearize(PendulumParameters(), state=[0.0] * 7)
@@ -126,6 +135,27 @@ def test_ball_stays_at_rod_length_from_the_tilted_cart():
     cart = rotate_y @ rotate_x @ np.array([0.2, -0.1, 0.0])
     ball = ball_position([0.4, 0.0, 0.2, 0.0, 0.3, 0.0, -0.1, 0.0], TILTED)
     assert math.dist(cart, ball) == pytest.approx(TILTED.l, rel=1e-14)
+
+
+def test_kinetic_energy_is_that_of_the_ball_velocity_by_central_differences():
+    """T of (3.21) with the cart and both angles moving on the tilted table: M_B / 2 times
+    the squared velocity of the ball position (3.20), by central differences along the
+    state's velocities (the chain rule of :func:`energy` checked term by term)."""
+    state = [0.3, -0.7, 0.1, 0.45, -0.2, 0.9, -0.05, -0.35]
+    rates = np.array([state[1], 0.0, state[3], 0.0, state[5], 0.0, state[7], 0.0])
+    eps = 1e-6
+    ahead = np.array(ball_position(list(np.array(state) + eps * rates), TILTED))
+    behind = np.array(ball_position(list(np.array(state) - eps * rates), TILTED))
+    velocity = (ahead - behind) / (2.0 * eps)
+    kinetic = 0.5 * TILTED.M_B * float(velocity @ velocity)
+    potential = TILTED.M_B * TILTED.g * ball_position(state, TILTED)[2]
+    assert energy(state, TILTED) - potential == pytest.approx(kinetic, rel=1e-9)
+
+
+def test_model_ball_position_is_that_of_its_state():
+    model = PendulumModel(TILTED, [0.3, 0.0, 0.1, 0.0, -0.2, 0.0, -0.05, 0.0])
+    model.step(1.0, -2.0, 0.05)
+    assert model.ball_position() == pytest.approx(ball_position(model.state, TILTED), abs=1e-15)
 
 
 def test_energy_of_the_upright_ball_at_rest_is_its_potential():
@@ -222,14 +252,16 @@ def test_uneven_step_uses_equal_substeps():
     np.testing.assert_allclose(uneven.state, thirds.state, rtol=1e-14, atol=1e-16)
 
 
-def test_voltage_limit_saturates():
+@pytest.mark.parametrize("V_limit", [2.0, 0.5])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_voltage_limit_saturates(V_limit, sign):
     start = [0.0] * 8
-    limited = PendulumModel(PendulumParameters(V_limit=2.0), start)
-    limited.step(10.0, -10.0, 0.01)
+    limited = PendulumModel(PendulumParameters(V_limit=V_limit), start)
+    limited.step(sign * 10.0, -sign * 10.0, 0.01)
     at_limit = PendulumModel(PendulumParameters(), start)
-    at_limit.step(2.0, -2.0, 0.01)
+    at_limit.step(sign * V_limit, -sign * V_limit, 0.01)
     assert limited.state == at_limit.state
-    assert limited.state[3] > 0.0 > limited.state[7]
+    assert sign * limited.state[3] > 0.0 > sign * limited.state[7]
 
 
 def test_zero_step_keeps_the_state_and_negative_step_is_an_error():
