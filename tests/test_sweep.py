@@ -271,9 +271,17 @@ def test_a_case_whose_process_dies_is_an_error_and_the_next_runs(tmp_path, hang_
 
 
 def _sweep_process(study, out, *extra):
+    """``cosim sweep`` in a process that ignores SIGINT until the command starts, as a
+    background job of a script does (the command must take Ctrl-C itself, as `cosim run`)."""
+    arguments = ["sweep", str(study), "--out", str(out), "--workers", "2", "--no-plot", *extra]
+    code = (
+        "import runpy, signal, sys\n"
+        "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+        f"sys.argv = ['cosim', *{arguments!r}]\n"
+        "runpy.run_module('pendulum3d.cosim', run_name='__main__', alter_sys=True)\n"
+    )
     return subprocess.Popen(
-        [sys.executable, "-m", "pendulum3d.cosim", "sweep", str(study), "--out", str(out)]
-        + ["--workers", "2", "--no-plot", *extra],
+        [sys.executable, "-c", code],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

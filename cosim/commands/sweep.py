@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from pathlib import Path
@@ -55,6 +56,9 @@ def main(args) -> int:
     from pendulum3d.cosim.sweep import run_study
 
     started = time.perf_counter()
+    # Ctrl-C stops the study as it stops `cosim run`, also in a process started with SIGINT
+    # ignored (a background job of a script), where Python raises no KeyboardInterrupt
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         if args.workers is not None and args.workers < 1:
             raise ScenarioError("command line", "--workers", args.workers, "a whole number >= 1")
@@ -82,6 +86,8 @@ def main(args) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGINT, previous)
     print(
         f"{study.name}: {result.ran} cases run, {len(result.records)} in the table, "
         f"in {time.perf_counter() - started:.1f} s"
