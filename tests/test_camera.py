@@ -222,11 +222,54 @@ def test_same_seed_same_numbers_other_seed_other_noise():
 
 
 @pytest.mark.parametrize(
-    "bad", [{"mode": "sonar"}, {"period": 0.0}, {"delay": -0.001}, {"ball_radius": 0.0}]
+    "bad, message",
+    [
+        ({"mode": "sonar"}, "mode must be one of"),
+        ({"period": 0.0}, "period must be > 0"),
+        ({"delay": -0.001}, "delay and transfer_delay >= 0"),
+        ({"transfer_delay": -0.001}, "delay and transfer_delay >= 0"),
+    ],
 )
-def test_bad_parameters_raise(bad):
-    with pytest.raises(ValueError):
+def test_bad_parameters_raise(bad, message):
+    with pytest.raises(ValueError, match=message):
         build_camera(CameraParameters(**bad))
+
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        ({"mode": "image"}, "mode 'image' needs an ImageSensor"),
+        ({"ball_radius": 0.0}, "ball_radius must be > 0"),
+        ({"noise_px": -0.1}, "noise_px >= 0"),
+    ],
+)
+def test_bad_model_arguments_raise(bad, message):
+    """Checked by the model itself (a zero ball radius fails the calibration before)."""
+    model, calibration = build_camera(CameraParameters(mode="geometric"))
+    with pytest.raises(ValueError, match=message):
+        CameraModel(model.geometry, calibration.mapping, None, **{"mode": "geometric", **bad})
+
+
+def test_without_delay_a_sample_is_visible_at_once_and_a_late_start_samples_from_then():
+    """delay 0: each sample is the output of the step that takes it.  A camera started at
+    100.5 ms takes its first sample at 104 ms, the next whole period; until then it shows
+    the upright angles and the principal point, with no frame lost."""
+    parameters = CameraParameters(mode="geometric", delay=0.0)
+    model = build_camera(parameters)[0]
+    geometry = model.geometry
+    late = build_camera(parameters, start_time=0.1005)[0]
+    scene = ball(2.0 * DEG, 0.0)
+    assert (late.psi, late.vartheta, late.u, late.v, late.frames_lost) == (
+        0.0, 0.0, geometry.c_u, geometry.c_v, 0
+    )  # fmt: skip
+    late.step(0.1005, 0.0025, *scene, 0.0, 0.0)  # [100.5, 103) ms: no sample
+    assert late.psi == 0.0 and (late.u, late.v) == (geometry.c_u, geometry.c_v)
+    late.step(0.103, 0.001, *scene, 0.0, 0.0)  # [103, 104) ms: none either
+    assert late.psi == 0.0
+    late.step(0.104, 0.001, *scene, 0.0, 0.0)  # the sample at 104 ms, visible at once
+    assert late.psi == pytest.approx(2.0 * DEG, abs=0.01 * DEG)
+    model.step(0.0, 0.001, *scene, 0.0, 0.0)
+    assert model.psi == pytest.approx(2.0 * DEG, abs=0.01 * DEG)
 
 
 # -- lost ball -------------------------------------------------------------------------
