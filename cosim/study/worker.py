@@ -125,6 +125,9 @@ class Runner:
             stdin=subprocess.DEVNULL,
             stdout=sys.__stderr__.fileno(),  # an FMU's prints go to the worker's log
             start_new_session=True,  # the terminal's Ctrl-C is for the client, not a case
+            # one case per core: OpenCV's own thread pool (the camera's image processing)
+            # would compete with the other workers' cases (30 % longer cases on 2 workers)
+            env={**os.environ, "OPENCV_FOR_THREADS_NUM": "1"},
         )
         os.close(request_read)
         os.close(reply_write)
