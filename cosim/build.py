@@ -33,6 +33,7 @@ import pythonfmu
 
 from pendulum3d.controllers.common import flatten_parameters
 from pendulum3d.cosim import fmudoc, native
+from pendulum3d.cosim.fmu_archive import FileVersion, file_version
 from pendulum3d.fmus.catalogue import FMUS, FMUS_ROOT, GLUE_FILES, FmuSource
 from pendulum3d.fmus.glue import PARAMETERS_FILE
 
@@ -98,35 +99,31 @@ def source_digest(source: FmuSource) -> str:
         (Path(module.__file__), Path(module.__name__))
         for module in (sys.modules[__name__], native, fmudoc)
     ]
-    versions = []
-    for path, name in files:
-        stat = path.stat()
-        versions.append((str(path), name.as_posix(), stat.st_mtime_ns, stat.st_size))
-    return _digest(header, tuple(versions))
+    versions = tuple((file_version(path), name.as_posix()) for path, name in files)
+    return _digest(header, versions)
 
 
 @lru_cache(maxsize=64)
-def _digest(header: str, files: tuple[tuple[str, str, int, int], ...]) -> str:
+def _digest(header: str, files: tuple[tuple[FileVersion, str], ...]) -> str:
     """SHA-256 of ``header`` and each (file, name inside the FMU) of ``files``."""
     digest = hashlib.sha256(header.encode())
-    for path, name, _, _ in files:
+    for (path, _, _), name in files:
         digest.update(name.encode())
-        digest.update(Path(path).read_bytes())
+        digest.update(path.read_bytes())
     return digest.hexdigest()
 
 
 def built_digest(fmu_path: Path) -> str | None:
     """The digest stored in a built FMU, or None if absent or unreadable."""
     try:
-        stat = fmu_path.stat()
-        return _built_digest(fmu_path.resolve(), stat.st_mtime_ns, stat.st_size)
+        return _built_digest(file_version(fmu_path))
     except (OSError, KeyError, zipfile.BadZipFile):
         return None
 
 
 @lru_cache(maxsize=64)
-def _built_digest(fmu_path: Path, mtime_ns: int, size: int) -> str:
-    with zipfile.ZipFile(fmu_path) as archive:
+def _built_digest(version: FileVersion) -> str:
+    with zipfile.ZipFile(version[0]) as archive:
         return archive.read(f"resources/{DIGEST_FILE}").decode().strip()
 
 

@@ -38,6 +38,7 @@ import pendulum3d.camera  # noqa: E402, F401
 import pendulum3d.controllers  # noqa: E402, F401
 import pendulum3d.fmus  # noqa: E402, F401
 import pendulum3d.plant  # noqa: E402, F401
+from pendulum3d.cosim.fmu_archive import FileVersion, file_version  # noqa: E402
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 FMI2_WARNING = 1
@@ -206,14 +207,13 @@ class Extractions:
     """
 
     def __init__(self) -> None:
-        self._free: dict[Path, tuple[tuple[int, int], list[str]]] = {}
+        self._free: dict[Path, tuple[FileVersion, list[str]]] = {}
         self._lock = threading.Lock()
 
     def take(self, path: Path) -> str:
         """A folder holding ``path`` extracted, for one instance."""
-        path = path.resolve()
-        stat = path.stat()
-        version = (stat.st_mtime_ns, stat.st_size)
+        version = file_version(path)
+        path = version[0]
         with self._lock:
             known, folders = self._free.get(path, (version, []))
             if known != version:  # rebuilt since: its old extractions are of no use
@@ -229,15 +229,13 @@ class Extractions:
 
     def give_back(self, path: Path, folder: str) -> None:
         """``folder`` (from :meth:`take`) is free again; removed if ``path`` changed since."""
-        path = path.resolve()
+        try:
+            version = file_version(path)
+        except OSError:  # the archive is gone
+            version = None
         with self._lock:
-            entry = self._free.get(path)
-            try:
-                stat = path.stat()
-                current = entry is not None and entry[0] == (stat.st_mtime_ns, stat.st_size)
-            except OSError:
-                current = False
-            if current:
+            entry = self._free.get(Path(path).resolve())
+            if version is not None and entry is not None and entry[0] == version:
                 entry[1].append(folder)
                 return
         shutil.rmtree(folder, ignore_errors=True)
@@ -263,8 +261,11 @@ class _FmuCalls:
 
     name: str
     variables: dict
+    fmu: FMU2Slave | FMU3Slave
     _library: ctypes.CDLL
     _unzip_dir: str
+    #: (FMI call, fmpy method) that reads Float64 values
+    _GET_REALS: tuple[str, str]
 
     def _open(
         self,
@@ -297,6 +298,13 @@ class _FmuCalls:
         except fmpy.fmi1.FMICallException as error:
             raise FmuError(self.name, call, error.status) from None
 
+    def get_reals(self, names: list[str]) -> list[float]:
+        """Read Real (FMI 3.0: Float64) variables by name (not for the hot path)."""
+        call, method = self._GET_REALS
+        return self._checked(
+            call, getattr(self.fmu, method), [self.value_reference(n) for n in names]
+        )
+
     def remove_files(self) -> None:
         """Remove the extracted files of an instance stuck in a call (the loaded binary
         stays mapped); they are never handed out again."""
@@ -317,6 +325,8 @@ class FmuInstance(_FmuCalls):
     model_description : fmpy ModelDescription, optional
         Already read model description (read from ``path`` otherwise).
     """
+
+    _GET_REALS = ("fmi2GetReal", "getReal")
 
     def __init__(
         self,
@@ -474,12 +484,6 @@ class FmuInstance(_FmuCalls):
         self._checked("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
         self._checked("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
 
-    def get_reals(self, names: list[str]) -> list[float]:
-        """Read Real variables by name (not for the hot path)."""
-        return self._checked(
-            "fmi2GetReal", self.fmu.getReal, [self.value_reference(n) for n in names]
-        )
-
     def close(self) -> None:
         """terminate, freeInstance and give the extracted files back (errors ignored).
 
@@ -517,6 +521,8 @@ class Fmu3Instance(_FmuCalls):
 
     Parameters are those of :class:`FmuInstance`.
     """
+
+    _GET_REALS = ("fmi3GetFloat64", "getFloat64")
 
     def __init__(
         self,
@@ -625,12 +631,6 @@ class Fmu3Instance(_FmuCalls):
             stopTime=stop_time,
         )
         self._checked("fmi3ExitInitializationMode", self.fmu.exitInitializationMode)
-
-    def get_reals(self, names: list[str]) -> list[float]:
-        """Read Float64 variables by name (not for the hot path)."""
-        return self._checked(
-            "fmi3GetFloat64", self.fmu.getFloat64, [self.value_reference(n) for n in names]
-        )
 
     def close(self) -> None:
         """terminate, freeInstance and give the extracted files back (errors ignored)."""

@@ -34,21 +34,33 @@ class Parameter:
     default: Any = None
 
 
+#: One version of a file: (resolved path, modification time [ns], size [bytes]).
+FileVersion = tuple[Path, int, int]
+
+
+def file_version(path: Path | str) -> FileVersion:
+    """The key under which what is read from ``path`` is remembered until the file changes
+    (OSError if it does not exist): a study reads the same FMUs for every case."""
+    path = Path(path).resolve()
+    stat = path.stat()
+    return path, stat.st_mtime_ns, stat.st_size
+
+
 def require_archive(path: Path) -> None:
     """Raise :class:`FmuArchiveError` unless ``path`` is a safe zip with a model description.
 
-    An archive found safe is not read again until its modification time or size changes.
+    An archive found safe is not read again until it changes (:func:`file_version`).
     """
     path = Path(path)
     if not path.is_file():
         raise FmuArchiveError("no such file")
-    stat = path.stat()
-    _require_archive(path.resolve(), stat.st_mtime_ns, stat.st_size)
+    _require_archive(file_version(path))
 
 
 @lru_cache(maxsize=64)
-def _require_archive(path: Path, mtime_ns: int, size: int) -> None:
+def _require_archive(version: FileVersion) -> None:
     """:func:`require_archive` of one version of a file (only a safe one is remembered)."""
+    path = version[0]
     if not zipfile.is_zipfile(path):
         raise FmuArchiveError("not an FMU (not a zip archive)")
     with zipfile.ZipFile(path) as archive:
@@ -65,7 +77,7 @@ def _require_archive(path: Path, mtime_ns: int, size: int) -> None:
 def read_description(path: Path):
     """The FMU's model description (fmpy), after :func:`require_archive`.
 
-    Cached per file and modification time: a scenario study reads the same FMUs often.
+    Parsed once per version of the file (:func:`model_description`).
     """
     path = Path(path).resolve()
     require_archive(path)
@@ -81,17 +93,16 @@ def read_description(path: Path):
 
 
 def model_description(path: Path | str):
-    """fmpy's model description of ``path``, parsed once per file and modification time
-    (the master opens the same FMUs for every case of a study)."""
-    path = Path(path).resolve()
-    return _parsed(path, path.stat().st_mtime_ns)
+    """fmpy's model description of ``path``, parsed once per version of the file
+    (:func:`file_version`: the master opens the same FMUs for every case of a study)."""
+    return _parsed(file_version(path))
 
 
 @lru_cache(maxsize=64)
-def _parsed(path: Path, mtime_ns: int):
+def _parsed(version: FileVersion):
     import fmpy
 
-    return fmpy.read_model_description(str(path), validate=False)
+    return fmpy.read_model_description(str(version[0]), validate=False)
 
 
 def parameter_table(description) -> dict[str, Parameter]:

@@ -68,8 +68,26 @@ class SspSystem:
     start_time: float
     folder: Path
 
+    def run(self, **options):
+        """Run the system in the master: :func:`pendulum3d.cosim.run.run_system` with its
+        scenario, instances, connections and start time (``options``: out_dir, progress,
+        profile, write, ...); returns its RunResult."""
+        from pendulum3d.cosim.run import run_system  # it imports the scenario package
+
+        return run_system(
+            self.scenario, instances=self.instances, connections=self.connections,
+            start_time=self.start_time, **options,
+        )  # fmt: skip
+
     def close(self) -> None:
+        """Remove the extracted archive."""
         shutil.rmtree(self.folder, ignore_errors=True)
+
+    def __enter__(self) -> SspSystem:
+        return self
+
+    def __exit__(self, *exception) -> None:
+        self.close()
 
 
 def _tag(uri: str, name: str) -> str:

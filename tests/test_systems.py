@@ -293,7 +293,7 @@ def test_scenario_with_loop_none_runs_only_its_system(c_fmus, tmp_path):
 def test_mixed_fmi2_fmi3_system_exports_to_a_valid_ssp_that_runs_the_same(c_fmus, tmp_path):
     from fmpy.ssp.ssd import read_ssd
 
-    from pendulum3d.cosim.run import run_scenario, run_system
+    from pendulum3d.cosim.run import run_scenario
     from pendulum3d.cosim.ssp import export_ssp
     from pendulum3d.cosim.ssp_import import load_ssp
 
@@ -311,15 +311,9 @@ def test_mixed_fmi2_fmi3_system_exports_to_a_valid_ssp_that_runs_the_same(c_fmus
     assert [e.name for e in read_ssd(str(path), validate=True).system.elements] == [
         "source", "gain", "integral"
     ]  # fmt: skip
-    system = load_ssp(path)
-    try:
+    with load_ssp(path) as system:
         assert system.instances[1].start_values == {"k": GAIN, "n_gain": 2}
-        ssp = run_system(
-            system.scenario, instances=system.instances, connections=system.connections,
-            write=False,
-        )  # fmt: skip
-    finally:
-        system.close()
+        ssp = system.run(write=False)
     yaml = run_scenario(document, write=False)
     for name, values in yaml.columns.items():
         np.testing.assert_array_equal(ssp.columns[name], values, err_msg=name)

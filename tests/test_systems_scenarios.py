@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from pendulum3d.cosim.cli import main
-from pendulum3d.cosim.run import run_scenario, run_system
+from pendulum3d.cosim.run import run_scenario
 from pendulum3d.cosim.scenario import ScenarioError, load_scenario, read_document
 from pendulum3d.cosim.ssp import export_ssp
 from pendulum3d.cosim.ssp_import import load_ssp
@@ -103,15 +103,9 @@ def test_exported_ssp_runs_to_the_same_bits_as_its_yaml(tmp_path, fmu_dir):
     document = _regulation(stop_time=3.0)
     path = export_ssp(document, tmp_path / "regulation.ssp")
     yaml_run = run_scenario(document, write=False)
-    system = load_ssp(path)
-    try:
+    with load_ssp(path) as system:
         assert [s.name for s in system.instances] == ["camera", "controller", "plant", "reference"]
-        ssp_run = run_system(
-            system.scenario, instances=system.instances, connections=system.connections,
-            write=False,
-        )  # fmt: skip
-    finally:
-        system.close()
+        ssp_run = system.run(write=False)
     assert set(ssp_run.columns) == set(yaml_run.columns)
     for name, values in yaml_run.columns.items():
         np.testing.assert_array_equal(ssp_run.columns[name], values, err_msg=name)
@@ -125,17 +119,11 @@ def test_exported_filtered_camera_ssp_runs_to_the_same_bits(tmp_path, fmu_dir, c
     path = export_ssp(document, tmp_path / "filtered.ssp")
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
     assert "filter AngleFilter (AngleFilter.fmu)" in capsys.readouterr().out
-    system = load_ssp(path)
-    try:
+    with load_ssp(path) as system:
         assert [s.name for s in system.instances] == [
             "camera", "filter", "controller", "plant", "reference"
         ]  # fmt: skip
-        ssp_run = run_system(
-            system.scenario, instances=system.instances, connections=system.connections,
-            write=False,
-        )  # fmt: skip
-    finally:
-        system.close()
+        ssp_run = system.run(write=False)
     yaml_run = run_scenario(document, write=False)
     for name, values in yaml_run.columns.items():
         np.testing.assert_array_equal(ssp_run.columns[name], values, err_msg=name)
@@ -288,14 +276,8 @@ def test_c_fmu_ssp_in_libcosim_matches_our_jacobi_run(tmp_path, c_fmus):
     path = _hand_written_ssp(tmp_path, c_fmus)
     columns = ("source.y", "gain.y", "integral.y")
     theirs, _ = run_ssp_in_subprocess(path, 1.0, 0.01, columns)
-    system = load_ssp(path, algorithm="jacobi")
-    try:
-        ours = run_system(
-            system.scenario, instances=system.instances, connections=system.connections,
-            write=False,
-        )  # fmt: skip
-    finally:
-        system.close()
+    with load_ssp(path, algorithm="jacobi") as system:
+        ours = system.run(write=False)
     rows = slice(1, None)  # libcosim records from the first step on
     np.testing.assert_allclose(theirs["time"], ours.columns["time"][rows], rtol=0, atol=1e-12)
     for column in columns:

@@ -120,7 +120,7 @@ def main(args) -> int:
 def _run_ssp(args) -> int:
     """``cosim run FILE.ssp``: the archive's system in our master (no loop metrics)."""
     from pendulum3d.cosim.results import OutputError, check_destination
-    from pendulum3d.cosim.run import ProgressBar, run_system
+    from pendulum3d.cosim.run import ProgressBar
     from pendulum3d.cosim.scenario import ScenarioError
     from pendulum3d.cosim.ssp_import import load_ssp
 
@@ -135,15 +135,11 @@ def _run_ssp(args) -> int:
         print(f"cosim run: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     bar = ProgressBar(system.scenario.name)
-    try:
-        result = run_system(
-            system.scenario, out_dir=args.out, progress=bar, profile=args.profile,
-            instances=system.instances, connections=system.connections,
-            start_time=system.start_time,
-        )  # fmt: skip
-    finally:
-        bar.close()
-        system.close()
+    with system:
+        try:
+            result = system.run(out_dir=args.out, progress=bar, profile=args.profile)
+        finally:
+            bar.close()
     _print_summary(result)
     return exit_code(result)
 
