@@ -11,9 +11,10 @@ then the scenario's values) and initialises itself with its own
 :data:`pendulum3d.cosim.system.ORDER` with the master's multi-rate semantics
 (:mod:`pendulum3d.cosim.master`): the camera steps every ``period`` with
 ``step(t, period, ...)`` and its outputs become visible to the controller at
-``t + period``; the controller sees the measurements, cart position and reference at
-``t``; the plant integrates ``[t, t + h]`` with the new voltages; the reference moves to
-``t + h`` last.
+``t + period`` (a camera without latency steps every master step as a fast instance
+and passes them on within the step, :func:`pendulum3d.cosim.system.camera_period`); the
+controller sees the measurements, cart position and reference at ``t``; the plant
+integrates ``[t, t + h]`` with the new voltages; the reference moves to ``t + h`` last.
 
 So the difference between this loop and the FMU run is exactly the FMI coupling (the
 C++-to-Python bridge, the ctypes calls and the master's bookkeeping); the trajectories
@@ -129,11 +130,13 @@ def run_direct(
     shells = initialised_shells(scenario)
     h = scenario.step
     n_steps = round(scenario.stop_time / h)
-    camera_every = round((scenario.components["camera"].period or h) / h)  # as the master
+    camera_period = scenario.components["camera"].period  # None: a fast instance
+    camera_every = round((camera_period or h) / h)  # as the master
     record_every = round(scenario.output_interval / h)
     columns, wall_time, steps, fall_time, timers = _loop(
-        shells, h, n_steps, camera_every, record_every, scenario.fall_limit, profile
-    )
+        shells, h, n_steps, camera_every, camera_period is not None, record_every,
+        scenario.fall_limit, profile,
+    )  # fmt: skip
     stop = None
     if fall_time is not None:
         stop = StopInfo("limit", fall_time, f"the pendulum fell at t = {fall_time:.3f} s")
@@ -145,7 +148,7 @@ def run_direct(
     return DirectResult(columns, metrics, profile_result)
 
 
-def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
+def _loop(shells, h, n_steps, camera_every, sampled_camera, record_every, fall_limit, profile):
     """The Gauss-Seidel multi-rate loop of the master on the pure models."""
     plant_model, camera_model = shells["plant"].model, shells["camera"].model
     reference_parameters = shells["reference"].parameters
@@ -183,7 +186,7 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
     for k in range(n_steps + 1):
         t = on_nanosecond_grid(k * h)
         camera_due = k % camera_every == 0
-        if camera_due:  # the camera's previous doStep(t - H, H) becomes visible at t
+        if camera_due and sampled_camera:  # its previous doStep(t - H, H) is valid from t on
             m_psi, m_vartheta = camera_model.psi, camera_model.vartheta
             m_u, m_v = camera_model.u, camera_model.v
         if k % record_every == 0:
@@ -202,6 +205,9 @@ def _loop(shells, h, n_steps, camera_every, record_every, fall_limit, profile):
             break
         if camera_due:
             camera_step(t, camera_period, ball_X, ball_Y, ball_Z, plant_state[2], plant_state[6])
+            if not sampled_camera:  # a fast instance publishes at once
+                m_psi, m_vartheta = camera_model.psi, camera_model.vartheta
+                m_u, m_v = camera_model.u, camera_model.v
         V_x, V_y = law_step(m_psi, m_vartheta, plant_state[2], plant_state[6], r_x, r_y, h)
         plant_step(V_x, V_y, h)
         ball_X, ball_Y, ball_Z = ball_position()

@@ -2,14 +2,15 @@
 
 The algorithm, per macro step k from t_k to t_k + h:
 
-1. every slow instance (period H = n h, e.g. the camera at 8 ms) due at t_k publishes the
-   outputs of its previous ``doStep(t_k - H, H)``: they are valid from t_k on, never
-   earlier;
+1. every sampled instance (one given a period H = n h, e.g. the camera at 8 ms; n = 1
+   too) due at t_k publishes the outputs of its previous ``doStep(t_k - H, H)``: they are
+   valid from t_k on, never earlier;
 2. at recording steps the outputs of all instances at t_k are stored (and checked for NaN
    and for the configured limits, e.g. a fallen pendulum);
 3. Gauss-Seidel (default): the due instances in the system's order each take their inputs
-   from the latest outputs, ``doStep(t_k, H)``, and (fast instances) publish their outputs
-   at once, so later instances in the order see them within the same macro step.
+   from the latest outputs, ``doStep(t_k, H)``, and (fast instances, those without a
+   period) publish their outputs at once, so later instances in the order see them within
+   the same macro step.
    Jacobi: every due instance takes its inputs from the outputs at t_k, all step, then all
    publish; a consumer placed after its producer in the Gauss-Seidel order therefore sees
    the producer's output one macro step later.
@@ -102,7 +103,10 @@ class InstanceSpec:
     start_values : dict
         Parameters and start values set before initialisation, by variable name.
     period : float or None
-        Communication period of this instance [s]; None for the master step.
+        Communication period of this instance [s], a whole multiple of the master step:
+        a sampled instance, whose outputs are valid from the end of its step on.  None: a
+        fast instance, stepped every master step, whose outputs Gauss-Seidel passes on
+        within the step.
     """
 
     name: str
@@ -209,7 +213,10 @@ class _Instance:
     name : str
     fmu : FmuInstance
     every : int
-        Communication period in macro steps (1: a fast instance, stepped every step).
+        Communication period in macro steps.
+    sampled : bool
+        Whether it was given a period: it publishes the outputs of a step when its next
+        step is due; else a fast instance (``every`` 1), which publishes them at once.
     outputs : list of str
         Its Real outputs in declared order (the recorded columns).
     connected : list of str
@@ -236,7 +243,7 @@ class _Instance:
         Variable name -> (array, index) where the loop keeps its value.
     publish : callable
         ``publish(t)``: read the outputs that are valid from ``t`` on into ``out_values``
-        (all of them for a slow instance, the connected ones for a fast instance).
+        (all of them for a sampled instance, the connected ones for a fast instance).
     read_unconnected : callable or None
         ``read_unconnected(t)``: the fast instance's other outputs, for recording.
     copy_inputs : callable
@@ -247,14 +254,15 @@ class _Instance:
     """
 
     __slots__ = (
-        "name", "fmu", "every", "outputs", "connected", "inputs", "copy_plan", "typed_plan",
-        "output_order", "out_values", "in_values", "typed_outputs", "typed_inputs",
+        "name", "fmu", "every", "sampled", "outputs", "connected", "inputs", "copy_plan",
+        "typed_plan", "output_order", "out_values", "in_values", "typed_outputs", "typed_inputs",
         "input_slots", "output_slots", "publish", "read_unconnected", "_read_everything",
         "copy_inputs", "set_and_step", "calls",
     )  # fmt: skip
 
     def __init__(self, spec: InstanceSpec, fmu: FmuInstance, every: int):
         self.name, self.fmu, self.every = spec.name, fmu, every
+        self.sampled = spec.period is not None
         self.outputs = [
             v.name
             for v in fmu.model_description.modelVariables
@@ -299,7 +307,7 @@ class _Instance:
                 slots.update({name: (values, i) for i, name in enumerate(names)})
         n_connected, n_fast = len(connected), len(fast)
         typed_read = self._typed_reader()
-        if self.every > 1:
+        if self.sampled:
             self.publish = self._with_typed(self._reader(0, n_fast), typed_read)
             self.read_unconnected = None
         else:
@@ -688,18 +696,18 @@ class Master:
                 instance.time_calls(timers)
         # What is due in each phase of the cycle of periods, as ready callables (the loop
         # runs 1000 times per simulated second, where attribute lookups would add up):
-        # the slow instances' publishing, whether to record, and per due instance in order
-        # (copy_inputs or None without inputs, set_and_step, publish or None if slow).
+        # the sampled instances' publishing, whether to record, and per due instance in order
+        # (copy_inputs or None without inputs, set_and_step, publish or None if sampled).
         cycle = math.lcm(record_every, *(instance.every for instance in instances))
         due = [[i for i in instances if phase % i.every == 0] for phase in range(cycle)]
-        publishing = [tuple(i.publish for i in phase_due if i.every > 1) for phase_due in due]
+        publishing = [tuple(i.publish for i in phase_due if i.sampled) for phase_due in due]
         recording = [phase % record_every == 0 for phase in range(cycle)]
         stepping = [
             tuple(
                 (
                     i.copy_inputs if i.copy_plan or i.typed_plan else None,
                     i.set_and_step,
-                    i.publish if i.every == 1 else None,
+                    None if i.sampled else i.publish,
                 )
                 for i in phase_due
             )

@@ -137,19 +137,26 @@ def fall_limits(fall_limit: float) -> list[Limit]:
     return [Limit(angle, fall_limit, "the pendulum fell") for angle in FALL_ANGLES]
 
 
-def camera_period(values: dict) -> float | None:
+def camera_period(values: dict, step: float) -> float | None:
     """The camera's communication period from its parameter ``values`` (defaults included).
 
-    Its frame period, or the master step (None) when its latency is not a whole number of
-    frames (e.g. with 6.2's 1 ms transfer delay), so that each measurement is published
-    when it becomes visible; the values at the frame instants are the same either way.
+    The camera is a sampled instance (:class:`pendulum3d.cosim.master.InstanceSpec`): each
+    measurement reaches the controller from the communication point at which it becomes
+    visible on, never within the step before.  Its frame period when its latency is a
+    whole number (one or more) of frames; the master ``step`` [s] when it is no whole
+    number (e.g. with 6.2's 1 ms transfer delay).  Without latency, None: a fast instance,
+    whose frame taken at ``t`` Gauss-Seidel passes on to the controller within the step
+    from ``t`` (as a sampled instance it would be seen one step later).  The values at the
+    frame instants are the same in every case.
     """
     period = values.get("period")
     if period is None:
         return None
     latency = values.get("delay", 0.0) + values.get("transfer_delay", 0.0)
+    if latency == 0.0:
+        return None
     frames = latency / period
-    return period if abs(frames - round(frames)) < 1e-9 else None
+    return period if abs(frames - round(frames)) < 1e-9 else step
 
 
 def instances_in_order(components: dict, fmu_paths: dict[str, Path]) -> list[InstanceSpec]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import yaml
 
 from pendulum3d.cosim.direct import run_direct
 from pendulum3d.cosim.run import run_scenario
@@ -14,12 +15,24 @@ from .conftest import SCENARIOS
 
 
 @pytest.mark.parametrize(
-    "scenario, controller, stop_time",
-    [("circle_ramp.yaml", "robust_tracking", 12.0), ("regulation.yaml", "state_feedback", 3.0)],
+    "scenario, controller, stop_time, camera, camera_period",
+    [
+        ("circle_ramp.yaml", "robust_tracking", 12.0, {}, 0.008),
+        ("regulation.yaml", "state_feedback", 3.0, {}, 0.008),
+        # stepped every master step: without latency a fast instance (the frame of t passes
+        # on within the step), with 8 + 1 ms sampled (each frame from its 9 ms on)
+        ("regulation.yaml", "state_feedback", 3.0, {"delay": 0.0}, None),
+        ("regulation.yaml", "pid", 3.0, {"transfer_delay": 0.001}, 0.001),
+    ],
 )
-def test_direct_loop_reproduces_the_fmu_run(fmu_dir, scenario, controller, stop_time):
+def test_direct_loop_reproduces_the_fmu_run(
+    fmu_dir, scenario, controller, stop_time, camera, camera_period
+):
     # 12 s of circle_ramp cover the start of the ramp at 10 s (Table 4.1).
-    loaded = load_scenario(SCENARIOS / scenario, controller=controller, stop_time=stop_time)
+    document = yaml.safe_load((SCENARIOS / scenario).read_text())
+    document["camera"].update(camera)
+    loaded = load_scenario(document, controller=controller, stop_time=stop_time)
+    assert loaded.components["camera"].period == camera_period
     coupled = run_scenario(loaded, fmu_dir=fmu_dir, write=False)
     direct = run_direct(loaded)
     assert coupled.stop is None and not direct.metrics["fell"]

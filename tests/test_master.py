@@ -52,6 +52,25 @@ def test_slow_instance_publishes_at_the_end_of_its_period(test_fmus, algorithm, 
     assert result.columns["slow.steps"][-1] == pytest.approx(5.0)  # doStep at 0, 4, ..., 16 ms
 
 
+@pytest.mark.parametrize("period, late", [(None, 0), (STEP, 1)])
+def test_an_instance_given_a_period_of_one_step_publishes_at_its_end(test_fmus, period, late):
+    """Given a period, even the master step, an instance is sampled: what it outputs at the
+    end of a step reaches the next instance in the Gauss-Seidel order only from then on
+    (the camera with a latency of no whole number of frames), not within the step."""
+    instances = [
+        InstanceSpec("source", test_fmus["RampSource"], {"slope": 2.0}),
+        InstanceSpec("middle", test_fmus["SampleHold"], {}, period=period),
+        InstanceSpec("last", test_fmus["SampleHold"], {}),
+    ]
+    connections = [Connection("source.y", "middle.u"), Connection("middle.y", "last.u")]
+    result = Master(instances, connections, STEP, "gauss-seidel", output_interval=STEP).run(0.01)
+    time = result.columns["time"]
+    np.testing.assert_allclose(result.columns["middle.y"], 2.0 * time, atol=1e-12)
+    np.testing.assert_allclose(
+        result.columns["last.y"][1:], 2.0 * (time[1:] - late * STEP), atol=1e-12
+    )
+
+
 def test_fmu_error_stops_cleanly_with_results_so_far(test_fmus):
     result = _run(test_fmus, "gauss-seidel", hold_values={"fail_at": 0.0105})
     assert result.stop.kind == "fmu_error"

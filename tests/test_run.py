@@ -114,6 +114,32 @@ def test_camera_latency_through_the_master(transfer_delay, first_visible):
     assert np.degrees(measured[np.flatnonzero(measured)[0]]) == pytest.approx(1.72, abs=0.02)
 
 
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_controller_sees_each_frame_the_camera_latency_after_its_capture(algorithm):
+    """Each frame reaches the controller at its capture plus the latency, never earlier.
+
+    Neither a delay of 0 becomes one period nor 6.2's 1 ms transfer delay nothing: the first
+    voltage comes one estimator step after the frame of t = 0 is seen, so its time minus
+    the latency is the same for every latency (delay + transfer_delay), whether the camera
+    steps every period (a whole number of frames), every master step as a sampled instance
+    (9 and 20 ms) or, without latency, as a fast one (the frame of t passes on within the
+    step under Gauss-Seidel, one step later under Jacobi).
+    """
+    document = yaml.safe_load((SCENARIOS / "regulation.yaml").read_text())
+    document.update(stop_time=0.04, output_interval=0.001, algorithm=algorithm)
+    first_action = {}
+    for delay, transfer_delay in ((0.0, 0.0), (0.008, 0.0), (0.008, 0.001), (0.016, 0.0),
+                                  (0.020, 0.0)):  # fmt: skip
+        document["camera"].update(delay=delay, transfer_delay=transfer_delay)
+        columns = run_scenario(document, write=False).columns
+        voltage = columns["controller.V_x"]
+        first_action[delay + transfer_delay] = columns["time"][np.flatnonzero(voltage)[0]]
+    for latency, time in first_action.items():
+        # seen at the latency, acted on over the step after it
+        late = 0.001 if algorithm == "jacobi" and latency == 0.0 else 0.0
+        assert time == pytest.approx(latency + 0.002 + late, abs=1e-9), latency
+
+
 def test_tilted_scenario_reports_angles_from_gravity():
     """(3.19): psi' = psi - theta with theta = 1.0 deg, gamma = -0.9 deg of tilted.yaml."""
     result = run_scenario(SCENARIOS / "tilted.yaml", stop_time=2.0, write=False)

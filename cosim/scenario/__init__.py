@@ -168,7 +168,7 @@ def load_scenario(
     }
     if camera_values.get("period") is not None:
         multiple_of_step(source, "camera.period", camera_values["period"], settings["step"])
-    camera.period = camera_period(camera_values)
+    camera.period = camera_period(camera_values, settings["step"])
     system = None
     if document.get("system") is not None:
         system = read_system(source, document["system"], settings["step"], INSTANCES, built)
