@@ -89,6 +89,9 @@ class FmuError(RuntimeError):
         version = "fmi3" if call.startswith("fmi3") else "fmi2"
         super().__init__(f"{instance}: {call} returned {version}{status_name(status)}{at}")
 
+    def __reduce__(self):  # pickled by process pools and Dask with its own arguments
+        return type(self), (self.instance, self.call, self.status, self.time)
+
 
 class UnsupportedFmuError(ValueError):
     """An FMU this master cannot run (FMI version, arrays, clocks); names what and where."""

@@ -217,3 +217,27 @@ def test_regulator_on_a_circle_warns(capsys):
     assert "'state_feedback' is a regulation controller but the reference is a tracking" in (
         capsys.readouterr().err
     )
+
+
+def test_errors_reach_a_process_pool_intact(fmu_dir):
+    """Bad input and an FMU that refuses its parameters raise in a worker process (a process
+    pool, or Dask, which pickle what a task raised) as they would in this one."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pendulum3d.cosim.fmi import FmuError
+    from pendulum3d.cosim.run import run_scenario
+
+    bad = _regulation(stop_time=-1.0)
+    refused = _regulation(stop_time=0.1)  # mpc predicts over its own camera delay only
+    refused["camera"]["delay"] = 0.024
+    refused["controller"] = {"name": "mpc", "predict": True}
+    with ProcessPoolExecutor(1) as pool:
+        for document, error, text in (
+            (bad, ScenarioError, "stop_time: -1.0 is not allowed"),
+            (refused, FmuError, "controller: fmi2ExitInitializationMode returned fmi2Fatal"),
+        ):
+            with pytest.raises(error, match=text) as here:
+                run_scenario(document, fmu_dir=fmu_dir, write=False)
+            with pytest.raises(error, match=text) as there:
+                pool.submit(run_scenario, document, fmu_dir=fmu_dir, write=False).result()
+            assert vars(there.value) == vars(here.value)  # key, value, ...; call, status, ...

@@ -58,6 +58,9 @@ class ScenarioError(ValueError):
         else:
             super().__init__(f"{source}: {key_shown}: {shown} is not allowed: {allowed}")
 
+    def __reduce__(self):  # pickled by process pools and Dask with its own arguments
+        return type(self), (self.source, self.key, self.value, self.allowed)
+
 
 def _short(value: Any) -> str:
     text = repr(value)
