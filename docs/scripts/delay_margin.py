@@ -38,6 +38,8 @@ COARSE_STEP = 0.008  # [s]
 RESOLUTION = 0.002  # [s]
 LARGEST_DELAY = 0.4  # [s], where the scan gives up
 INITIAL_ANGLE_DEG = 1.72  # (4.2.1.5)
+#: The controllers with ``predict`` over any delay (mpc's model holds its camera's delay).
+PREDICTING = [cid for cid in CONTROLLERS if cid != "mpc"]
 
 
 def regulation_document(controller: str, delay: float, predict: bool) -> dict:
@@ -116,7 +118,7 @@ def margin(pool: ProcessPoolExecutor, controller: str, predict: bool) -> dict:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--controllers", default=",".join(CONTROLLERS))
+    parser.add_argument("--controllers", default=",".join(PREDICTING))
     arguments = parser.parse_args(argv)
     controllers = arguments.controllers.split(",")
     cases = [(c, p) for c in controllers for p in (False, True)]

@@ -50,7 +50,7 @@ def margins_figure(margins: list[dict]) -> None:
     """Largest balanced camera delay per controller, without and with prediction."""
     plt = _pyplot()
     by_case = {(m["controller"], m["predict"]): m["largest_balanced_delay_s"] for m in margins}
-    controllers = list(CONTROLLERS)
+    controllers = [c for c in CONTROLLERS if (c, False) in by_case]
     positions = np.arange(len(controllers))
     figure, axis = plt.subplots(figsize=(8.0, 4.0))
     for offset, predict, label in ((-0.2, False, "without prediction"), (0.2, True, "with")):
@@ -62,8 +62,9 @@ def margins_figure(margins: list[dict]) -> None:
     axis.set_xticks(positions, [CONTROLLERS[c].title + f"\n({c})" for c in controllers],
                     fontsize=6, rotation=30)  # fmt: skip
     axis.set_ylabel("largest balanced camera delay [ms]")
+    axis.set_ylim(0.0, 1.25e3 * max(by_case.values()))  # room for the legend above the bars
     axis.grid(True, axis="y", alpha=0.4)
-    axis.legend(fontsize=8)
+    axis.legend(fontsize=8, loc="upper center", ncol=3)
     _save(plt, figure, "delay-margin.png", "regulation.yaml, 10 s, camera period 8 ms")
 
 
