@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import time as wall_clock
 from dataclasses import dataclass
+from operator import attrgetter
 from pathlib import Path
 
 import numpy as np
@@ -130,11 +131,9 @@ def run_direct(
     shells = initialised_shells(scenario)
     h = scenario.step
     n_steps = round(scenario.stop_time / h)
-    camera_period = scenario.components["camera"].period  # None: a fast instance
-    camera_every = round((camera_period or h) / h)  # as the master
     record_every = round(scenario.output_interval / h)
     columns, wall_time, steps, fall_time, timers = _loop(
-        shells, h, n_steps, camera_every, camera_period is not None, record_every,
+        shells, h, n_steps, scenario.components["camera"].period, record_every,
         scenario.fall_limit, profile,
     )  # fmt: skip
     stop = None
@@ -148,8 +147,11 @@ def run_direct(
     return DirectResult(columns, metrics, profile_result)
 
 
-def _loop(shells, h, n_steps, camera_every, sampled_camera, record_every, fall_limit, profile):
-    """The Gauss-Seidel multi-rate loop of the master on the pure models."""
+def _loop(shells, h, n_steps, camera_period, record_every, fall_limit, profile):
+    """The Gauss-Seidel multi-rate loop of the master on the pure models.
+
+    ``camera_period`` [s] as the master takes it: a sampled camera, or None for a fast one.
+    """
     plant_model, camera_model = shells["plant"].model, shells["camera"].model
     reference_parameters = shells["reference"].parameters
     plant_state = plant_model.state  # updated in place by PendulumModel.step
@@ -164,20 +166,18 @@ def _loop(shells, h, n_steps, camera_every, sampled_camera, record_every, fall_l
         plant_step = timed(plant_step, timers, "plant")
         ball_position = timed(ball_position, timers, "plant")
         reference_at = timed(reference, timers, "reference")
+    sampled_camera = camera_period is not None
+    camera_every = round((camera_period or h) / h)  # as the master
     camera_period = on_nanosecond_grid(camera_every * h)  # the times every FMU sees
     h = on_nanosecond_grid(h)
+    camera_outputs = attrgetter("psi", "vartheta", "u", "v")
 
     records = np.full(((n_steps // record_every) + 1, len(LOOP_COLUMNS)), np.nan)
     row = 0
     # Outputs after initialisation, valid at t = 0 (the master reads them before the loop).
     psi, psi_dot, x, x_dot, vartheta, vartheta_dot, y, y_dot = plant_state
     ball_X, ball_Y, ball_Z = ball_position()
-    m_psi, m_vartheta, m_u, m_v = (
-        camera_model.psi,
-        camera_model.vartheta,
-        camera_model.u,
-        camera_model.v,
-    )
+    m_psi, m_vartheta, m_u, m_v = camera_outputs(camera_model)
     V_x = V_y = 0.0  # the controller shells' start values
     r_x, r_y = reference_at(0.0, reference_parameters)
     fall_time = None
@@ -187,8 +187,7 @@ def _loop(shells, h, n_steps, camera_every, sampled_camera, record_every, fall_l
         t = on_nanosecond_grid(k * h)
         camera_due = k % camera_every == 0
         if camera_due and sampled_camera:  # its previous doStep(t - H, H) is valid from t on
-            m_psi, m_vartheta = camera_model.psi, camera_model.vartheta
-            m_u, m_v = camera_model.u, camera_model.v
+            m_psi, m_vartheta, m_u, m_v = camera_outputs(camera_model)
         if k % record_every == 0:
             psi, psi_dot, x, x_dot, vartheta, vartheta_dot, y, y_dot = plant_state
             records[row] = (
@@ -206,8 +205,7 @@ def _loop(shells, h, n_steps, camera_every, sampled_camera, record_every, fall_l
         if camera_due:
             camera_step(t, camera_period, ball_X, ball_Y, ball_Z, plant_state[2], plant_state[6])
             if not sampled_camera:  # a fast instance publishes at once
-                m_psi, m_vartheta = camera_model.psi, camera_model.vartheta
-                m_u, m_v = camera_model.u, camera_model.v
+                m_psi, m_vartheta, m_u, m_v = camera_outputs(camera_model)
         V_x, V_y = law_step(m_psi, m_vartheta, plant_state[2], plant_state[6], r_x, r_y, h)
         plant_step(V_x, V_y, h)
         ball_X, ball_Y, ball_Z = ball_position()
