@@ -32,7 +32,7 @@ from pathlib import Path
 import pythonfmu
 
 from pendulum3d.controllers.common import flatten_parameters
-from pendulum3d.cosim import fmudoc, native
+from pendulum3d.cosim import fmudoc, kernels, native
 from pendulum3d.cosim.fmu_archive import FileVersion, file_version
 from pendulum3d.fmus.catalogue import FMUS, FMUS_ROOT, GLUE_FILES, FmuSource
 from pendulum3d.fmus.glue import PARAMETERS_FILE
@@ -86,9 +86,11 @@ def source_digest(source: FmuSource) -> str:
     computed to decide whether to rebuild.  The files are read again only when one of them
     changes (modification time or size): a study checks the same FMUs for every case.
     """
+    # the BLAS kernels decide the designed gains' last bits (pendulum3d.cosim.kernels)
     header = (
         f"pythonfmu {pythonfmu.__version__}\n"
         f"libpython {native.libpython()} compiler {native.c_compiler() is not None}\n"
+        f"blas kernels {' '.join(sorted(set(kernels.loaded_kernels().values())))}\n"
     )
     files = [(source.shell_path, Path(source.shell)), *_bundled(source)]
     files += [

@@ -24,6 +24,7 @@ import numpy as np
 
 from pendulum3d.controllers.registry import CONTROLLERS
 from pendulum3d.cosim.build import build_all
+from pendulum3d.cosim.kernels import warn_if_unpinned
 from pendulum3d.cosim.master import CHUNK_ROWS, Master, MasterResult, StopInfo, output_names
 from pendulum3d.cosim.metrics import (
     IncompleteRowsError,
@@ -134,6 +135,7 @@ def run_scenario(
     OutputError
         The results folder cannot be used, or the results would not fit its disk.
     """
+    warn_if_unpinned()
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(
             scenario,

@@ -6,6 +6,10 @@ option changes no number: ``tests/test_golden_trajectories.py`` reruns each case
 compares every recorded column to the last bit (a SHA-256 of its float64 bytes), and the
 1-s samples kept beside the digests say by how much a column moved when it did.
 
+Beside the cases, the file records the versions of the libraries that compute the numbers
+(:data:`LIBRARIES`): a golden test that fails names those that differ here, and
+``constraints.txt`` at the repository's top holds the versions known to reproduce.
+
 Regenerate (only when a change of numbers is intended, and say so in the commit)::
 
     python -m tests.golden            # compare and print what changed
@@ -16,6 +20,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import platform
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +43,23 @@ GOLDEN_CONTROLLERS = (
 )
 #: Metrics that depend on the machine, not on the trajectory.
 MACHINE_METRICS = ("wall_time_s", "realtime_factor")
+#: The distributions whose code computes the numbers (designs, frames, integration).
+LIBRARIES = ("numpy", "scipy", "control", "opencv-python-headless", "fmpy", "pythonfmu", "h5py")
+
+
+def library_versions() -> dict[str, str]:
+    """Python's and each of :data:`LIBRARIES`' version, as installed here."""
+    return {"python": platform.python_version(), **{name: version(name) for name in LIBRARIES}}
+
+
+def version_differences(recorded: dict[str, str]) -> list[str]:
+    """``name recorded -> here`` for every library whose version is not the recording's."""
+    here = library_versions()
+    return [
+        f"{name} {recorded.get(name)} -> {here.get(name)}"
+        for name in sorted(set(recorded) | set(here))
+        if recorded.get(name) != here.get(name)
+    ]
 
 
 def digest(values: np.ndarray) -> str:
@@ -69,6 +92,7 @@ def case_key(scenario: str, controller: str) -> str:
 
 
 def load() -> dict:
+    """The golden file: ``{"versions": library_versions(), "cases": {case_key: record}}``."""
     return json.loads(GOLDEN_FILE.read_text())
 
 

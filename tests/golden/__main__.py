@@ -11,8 +11,10 @@ from tests.golden import (
     GOLDEN_SCENARIOS,
     case_key,
     differences,
+    library_versions,
     load,
     run_case,
+    version_differences,
 )
 
 
@@ -20,7 +22,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(prog="python -m tests.golden", description=__doc__)
     parser.add_argument("--write", action="store_true", help="rewrite the golden file")
     args = parser.parse_args()
-    golden = load() if GOLDEN_FILE.is_file() else {}
+    recorded = load() if GOLDEN_FILE.is_file() else {"versions": {}, "cases": {}}
+    golden = recorded["cases"]
+    for line in version_differences(recorded["versions"]):
+        print(f"recorded with other versions: {line}")
     fresh, changed = {}, 0
     for scenario in GOLDEN_SCENARIOS:
         for controller in GOLDEN_CONTROLLERS:
@@ -33,7 +38,8 @@ def main() -> int:
                 print(f"    {line}")
     print(f"{changed} of {len(fresh)} cases changed")
     if args.write:
-        GOLDEN_FILE.write_text(json.dumps(fresh, indent=0, sort_keys=True) + "\n")
+        document = {"versions": library_versions(), "cases": fresh}
+        GOLDEN_FILE.write_text(json.dumps(document, indent=0, sort_keys=True) + "\n")
         print(f"wrote {GOLDEN_FILE}")
     return 0
 
