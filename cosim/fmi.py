@@ -62,14 +62,17 @@ KINDS = {
     "Real": "Float64", "Float64": "Float64", "Float32": "Float32",
     "Integer": "Int32", "Int32": "Int32", "Int8": "Int8", "UInt8": "UInt8", "Int16": "Int16",
     "UInt16": "UInt16", "UInt32": "UInt32", "Int64": "Int64", "UInt64": "UInt64",
-    "Boolean": "Boolean", "Enumeration": "Enumeration",
+    "Boolean": "Boolean", "Enumeration": "Enumeration", "String": "String",
 }  # fmt: skip
+#: Kinds of value recorded as numbers (the other, String, as text).
+NUMERIC_KINDS = frozenset(KINDS.values()) - {"String"}
 #: FMI 2.0 type -> (get, set function name, ctypes element type).
 _FMI2_ACCESS = {
     "Real": ("fmi2GetReal", "fmi2SetReal", ctypes.c_double),
     "Integer": ("fmi2GetInteger", "fmi2SetInteger", ctypes.c_int),
     "Enumeration": ("fmi2GetInteger", "fmi2SetInteger", ctypes.c_int),
     "Boolean": ("fmi2GetBoolean", "fmi2SetBoolean", ctypes.c_int),
+    "String": ("fmi2GetString", "fmi2SetString", ctypes.c_char_p),
 }
 #: FMI 3.0 type -> ctypes element type (functions ``fmi3Get<Type>``, ``fmi3Set<Type>``).
 _FMI3_CTYPES = {
@@ -77,7 +80,12 @@ _FMI3_CTYPES = {
     "UInt8": ctypes.c_uint8, "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16,
     "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64,
     "UInt64": ctypes.c_uint64, "Boolean": ctypes.c_bool, "Enumeration": ctypes.c_int64,
+    "String": ctypes.c_char_p,
 }  # fmt: skip
+#: fmi2StatusKind fmi2LastSuccessfulTime and fmi2Terminated (fmi2GetRealStatus,
+#: fmi2GetBooleanStatus).
+_FMI2_LAST_SUCCESSFUL_TIME, _FMI2_TERMINATED = 2, 3
+FMI2_DISCARD = 2
 
 
 class FmuError(RuntimeError):
@@ -91,6 +99,27 @@ class FmuError(RuntimeError):
 
     def __reduce__(self):  # pickled by process pools and Dask with its own arguments
         return type(self), (self.instance, self.call, self.status, self.time)
+
+
+class FmuTerminated(Exception):  # noqa: N818 - a requested end, not an error
+    """An FMU asked to end the simulation: a result, not a failure.
+
+    FMI 2.0: ``fmi2DoStep`` returned fmi2Discard and ``fmi2GetBooleanStatus(fmi2Terminated)``
+    is true; ``time`` is its ``fmi2LastSuccessfulTime``.  FMI 3.0: ``fmi3DoStep`` set
+    ``terminateSimulation``; ``time`` is the end of that step.
+    """
+
+    def __init__(self, instance: str, version: str, time: float):
+        self.instance, self.version, self.time = instance, version, time
+        how = (
+            "fmi2DoStep returned fmi2Discard with fmi2Terminated"
+            if version == "2.0"
+            else "fmi3DoStep set terminateSimulation"
+        )
+        super().__init__(f"{instance} asked to end the simulation at t = {time:.6g} s ({how})")
+
+    def __reduce__(self):  # pickled by process pools and Dask with its own arguments
+        return type(self), (self.instance, self.version, self.time)
 
 
 class UnsupportedFmuError(ValueError):
@@ -419,7 +448,7 @@ class FmuInstance(_FmuCalls):
         """``set_and_step(t)``: set ``inputs`` (type, references, values) and
         ``fmi2DoStep(t, period)``, each call noted in ``calls`` first (as :meth:`reader`)."""
         component, name, do_step = self.component_pointer, self.name, self.do_step_function
-        step_label = (name, "fmi2DoStep")
+        step_label, step_error = (name, "fmi2DoStep"), self._step_error
         if len(inputs) <= 1 and all(fmi_type == "Real" for fmi_type, _, _ in inputs):
             # the loop of our FMUs: one fmi2SetReal and the step in one call
             set_real, n_inputs = self.set_real_function, len(inputs[0][1]) if inputs else 0
@@ -436,7 +465,7 @@ class FmuInstance(_FmuCalls):
                 calls.call = step_label
                 status = do_step(component, t, period, 1)
                 if status > FMI2_WARNING:
-                    raise FmuError(name, "fmi2DoStep", status, t)
+                    raise step_error(status, t)
 
             return set_and_step
         setters = tuple(
@@ -454,9 +483,36 @@ class FmuInstance(_FmuCalls):
             calls.call = step_label
             status = do_step(component, t, period, 1)
             if status > FMI2_WARNING:
-                raise FmuError(name, "fmi2DoStep", status, t)
+                raise step_error(status, t)
 
         return set_all_and_step
+
+    def _step_error(self, status: int, t: float) -> Exception:
+        """What a failed ``fmi2DoStep`` from ``t`` means: FmuTerminated for fmi2Discard
+        with fmi2Terminated (the FMU asked to end), else FmuError.
+
+        Not for a pythonfmu binary: it reports fmi2Terminated after every failed step, a
+        Python exception included, so that there it tells no requested end apart.
+        """
+        if status == FMI2_DISCARD and not self.holds_gil:
+            terminated, reached = ctypes.c_int(), ctypes.c_double(t)
+            component = self.component_pointer
+            if (
+                self._function("fmi2GetBooleanStatus")(
+                    component, _FMI2_TERMINATED, ctypes.byref(terminated)
+                )
+                <= FMI2_WARNING
+                and terminated.value
+            ):
+                if (
+                    self._function("fmi2GetRealStatus")(
+                        component, _FMI2_LAST_SUCCESSFUL_TIME, ctypes.byref(reached)
+                    )
+                    > FMI2_WARNING
+                ):
+                    reached.value = t
+                return FmuTerminated(self.name, "2.0", reached.value)
+        return FmuError(self.name, "fmi2DoStep", status, t)
 
     def set_start_values(self, values: dict[str, float | str | bool | int]) -> None:
         """Set parameters and start values by name (before initialisation)."""
@@ -518,9 +574,9 @@ class Fmu3Instance(_FmuCalls):
     """One instantiated FMI 3.0 co-simulation FMU, with the calls of :class:`FmuInstance`.
 
     Fixed communication steps, scalar variables of every numeric type, Boolean and String
-    parameters.  Refused with :class:`UnsupportedFmuError`: FMUs without co-simulation, array
-    or clock inputs and outputs, event mode.  The FMU's ``terminateSimulation`` ends the
-    run as an FMU error of the step that asked for it.
+    parameters, String values.  Refused with :class:`UnsupportedFmuError`: FMUs without
+    co-simulation, array, clock or Binary inputs and outputs, event mode.  The FMU's
+    ``terminateSimulation`` ends the run as the FMU asked (:class:`FmuTerminated`).
 
     Parameters are those of :class:`FmuInstance`.
     """
@@ -610,10 +666,10 @@ class Fmu3Instance(_FmuCalls):
                     raise FmuError(name, call, status, t)
             calls.call = step_label
             status = do_step(component, t, period, True, *flags, last_time)
+            if terminate.value and status <= FMI2_DISCARD:
+                raise FmuTerminated(name, "3.0", t + period)
             if status > FMI2_WARNING:
                 raise FmuError(name, "fmi3DoStep", status, t)
-            if terminate.value:
-                raise FmuError(name, "fmi3DoStep (terminateSimulation)", status, t)
 
         return set_and_step
 
@@ -646,31 +702,44 @@ class Fmu3Instance(_FmuCalls):
 
 
 def check_supported(description: ModelDescription, path: Path) -> None:
-    """UnsupportedFmuError unless ``description`` is a co-simulation FMU this master can run."""
+    """UnsupportedFmuError unless ``description`` is a co-simulation FMU this master can
+    run; the message names the FMU's path and the reason."""
+    where = str(path)
     if description.fmiVersion not in ("2.0", "3.0"):
         raise UnsupportedFmuError(
-            f"{path.name}: FMI {description.fmiVersion} (supported: FMI 2.0 and 3.0)"
+            f"{where}: FMI {description.fmiVersion} (supported: FMI 2.0 and 3.0 co-simulation)"
         )
     if description.coSimulation is None:
-        raise UnsupportedFmuError(f"{path.name}: no co-simulation interface (model exchange only)")
+        raise UnsupportedFmuError(f"{where}: {_interfaces(description)}")
     for variable in description.modelVariables:
         if variable.causality not in ("input", "output"):
             continue
+        what = f"{where}: {variable.causality} {variable.name!r}"
         if variable.type == "Clock":
-            raise UnsupportedFmuError(
-                f"{path.name}: {variable.causality} {variable.name!r} is a Clock "
-                "(FMI 3.0 clocks are not supported)"
-            )
+            raise UnsupportedFmuError(f"{what} is a Clock (FMI 3.0 clocks are not supported)")
         if getattr(variable, "dimensions", None):
+            raise UnsupportedFmuError(f"{what} is an array (FMI 3.0 arrays are not supported)")
+        if variable.type == "Binary":
+            raise UnsupportedFmuError(f"{what} is a Binary (FMI 3.0 Binary is not supported)")
+        if variable.type not in KINDS:
             raise UnsupportedFmuError(
-                f"{path.name}: {variable.causality} {variable.name!r} is an array "
-                "(FMI 3.0 arrays are not supported)"
+                f"{what} of type {variable.type} (supported: {', '.join(sorted(set(KINDS)))})"
             )
-        if variable.type not in KINDS and variable.type != "String":
-            raise UnsupportedFmuError(
-                f"{path.name}: {variable.causality} {variable.name!r} of type "
-                f"{variable.type} (supported: {', '.join(sorted(set(KINDS)))}"
-            )
+
+
+def _interfaces(description: ModelDescription) -> str:
+    """Why an FMU without co-simulation cannot run: the interfaces it has."""
+    has = [
+        name
+        for name, interface in (
+            ("model exchange", description.modelExchange),
+            ("scheduled execution", getattr(description, "scheduledExecution", None)),
+        )
+        if interface is not None
+    ]
+    if not has:
+        return "no co-simulation interface (none declared)"
+    return f"no co-simulation interface ({' and '.join(has)} only)"
 
 
 def exit_skipping_teardown(code: int) -> NoReturn:

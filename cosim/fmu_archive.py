@@ -75,7 +75,8 @@ def _require_archive(version: FileVersion) -> None:
 
 
 def read_description(path: Path):
-    """The FMU's model description (fmpy), after :func:`require_archive`.
+    """The FMU's model description (fmpy), after :func:`require_archive`; whether the
+    master can run it says :func:`pendulum3d.cosim.fmi.check_supported`.
 
     Parsed once per version of the file (:func:`model_description`).
     """
@@ -87,8 +88,6 @@ def read_description(path: Path):
         text = str(error).strip()
         first_line = text.splitlines()[0] if text else type(error).__name__
         raise FmuArchiveError(f"malformed modelDescription.xml ({first_line})") from None
-    if description.coSimulation is None:
-        raise FmuArchiveError("an FMI 2.0 co-simulation FMU")
     return description
 
 

@@ -45,9 +45,11 @@ import numpy as np
 from pendulum3d.cosim.fmi import (
     FMI2_WARNING,
     KINDS,
+    NUMERIC_KINDS,
     Fmu3Instance,
     FmuError,
     FmuInstance,
+    FmuTerminated,
     LogMessage,
     LogSummary,
     RealArray,
@@ -57,6 +59,7 @@ from pendulum3d.cosim.fmi import (
     reference_array,
 )
 from pendulum3d.cosim.fmu_archive import model_description
+from pendulum3d.cosim.time_grid import GridError, time_grid, whole_multiple
 from pendulum3d.cosim.watchdog import CallRecord, Watchdog
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -128,13 +131,19 @@ class Limit:
 class StopInfo:
     """Why and when a run ended early."""
 
-    kind: str  # limit, nan, fmu_error, interrupted, aborted, fmu_timeout, output_error
+    #: limit, nan, fmu_error, fmu_terminated, interrupted, aborted, fmu_timeout, output_error
+    kind: str
     time: float
     message: str
 
 
 class RowSink(Protocol):
-    """Where the recorder hands its rows, a block at a time (files, metrics, plots)."""
+    """Where the recorder hands its rows, a block at a time (files, metrics, plots).
+
+    A sink that also records String outputs has ``open_text(names)`` and
+    ``write_text(rows)`` (the rows of the same block, a tuple of str each); the master
+    reports the String outputs a sink without them leaves out.
+    """
 
     def open(self, names: list[str], rows: int) -> None:
         """Before the first block: the column names and how many rows a complete run has."""
@@ -144,11 +153,14 @@ class RowSink(Protocol):
 
 
 class ColumnCollector:
-    """A :class:`RowSink` that keeps every row in memory (:attr:`MasterResult.columns`)."""
+    """A :class:`RowSink` that keeps every row in memory (:attr:`MasterResult.columns`),
+    String outputs as arrays of str."""
 
     def __init__(self):
         self.names: list[str] = []
         self.blocks: list[np.ndarray] = []
+        self.text_names: list[str] = []
+        self.text_rows: list[tuple[str, ...]] = []
 
     def open(self, names: list[str], rows: int) -> None:
         self.names, self.blocks = list(names), []
@@ -156,9 +168,18 @@ class ColumnCollector:
     def write(self, block: np.ndarray) -> None:
         self.blocks.append(block.copy())
 
+    def open_text(self, names: list[str]) -> None:
+        self.text_names, self.text_rows = list(names), []
+
+    def write_text(self, rows: list[tuple[str, ...]]) -> None:
+        self.text_rows += rows
+
     def columns(self) -> dict[str, np.ndarray]:
         table = np.concatenate(self.blocks) if self.blocks else np.empty((0, len(self.names)))
-        return {name: table[:, j].copy() for j, name in enumerate(self.names)}
+        columns = {name: table[:, j].copy() for j, name in enumerate(self.names)}
+        for j, name in enumerate(self.text_names):
+            columns[name] = np.array([row[j] for row in self.text_rows], dtype=object)
+        return columns
 
 
 @dataclass
@@ -218,7 +239,9 @@ class _Instance:
         Whether it was given a period: it publishes the outputs of a step when its next
         step is due; else a fast instance (``every`` 1), which publishes them at once.
     outputs : list of str
-        Its Real outputs in declared order (the recorded columns).
+        Its outputs of numeric kinds in declared order (the recorded columns).
+    text_outputs : list of str
+        Its String outputs (recorded as text).
     connected : list of str
         The outputs some connection reads: a fast instance reads only these after each
         step, the rest only before a recording instant.
@@ -238,7 +261,7 @@ class _Instance:
         inputs to set.
     typed_outputs, typed_inputs : list of tuple
         Per FMI type of another kind: (type, names, references, values, positions in
-        ``out_values``).
+        ``out_values``; None for String values, which stay in ``values``).
     input_slots, output_slots : dict
         Variable name -> (array, index) where the loop keeps its value.
     publish : callable
@@ -254,7 +277,8 @@ class _Instance:
     """
 
     __slots__ = (
-        "name", "fmu", "every", "sampled", "outputs", "connected", "inputs", "copy_plan",
+        "name", "fmu", "every", "sampled", "outputs", "text_outputs", "connected", "inputs",
+        "copy_plan",
         "typed_plan", "output_order", "out_values", "in_values", "typed_outputs", "typed_inputs",
         "input_slots", "output_slots", "publish", "read_unconnected", "_read_everything",
         "copy_inputs", "set_and_step", "calls",
@@ -263,11 +287,9 @@ class _Instance:
     def __init__(self, spec: InstanceSpec, fmu: FmuInstance, every: int):
         self.name, self.fmu, self.every = spec.name, fmu, every
         self.sampled = spec.period is not None
-        self.outputs = [
-            v.name
-            for v in fmu.model_description.modelVariables
-            if v.causality == "output" and v.type in KINDS
-        ]
+        declared = [v for v in fmu.model_description.modelVariables if v.causality == "output"]
+        self.outputs = [v.name for v in declared if KINDS.get(v.type) in NUMERIC_KINDS]
+        self.text_outputs = [v.name for v in declared if v.type == "String"]
         self.connected: list[str] = []
         self.inputs: list[str] = []
         self.copy_plan: list[tuple[int, ctypes.Array, int]] = []
@@ -294,6 +316,7 @@ class _Instance:
         self.output_order = connected + [n for n in fast if n not in connected] + typed
         self.out_values = real_array(len(self.output_order))
         self.typed_outputs = self._typed_arrays(typed, len(fast))
+        self.typed_outputs += self._typed_arrays(self.text_outputs, None)
         fast_inputs = [n for n in self.inputs if self.kind(n) == _FAST_KIND]
         self.in_values = real_array(len(fast_inputs))
         self.typed_inputs = self._typed_arrays(
@@ -330,9 +353,9 @@ class _Instance:
     def _fast_type(self) -> str:
         return "Float64" if self.fmu.model_description.fmiVersion == "3.0" else "Real"
 
-    def _typed_arrays(self, names: list[str], first: int) -> list[tuple]:
+    def _typed_arrays(self, names: list[str], first: int | None) -> list[tuple]:
         """Per FMI type of ``names``: (type, names, references, values, out_values index
-        of each name, from ``first``)."""
+        of each name, from ``first``; None: not mirrored, String values)."""
         groups: dict[str, list[str]] = {}
         for name in names:
             groups.setdefault(self.fmu.variables[name].type, []).append(name)
@@ -340,8 +363,10 @@ class _Instance:
         for fmi_type, members in groups.items():
             element = self.fmu.element_type(self.fmu.variables[members[0]])
             references = reference_array([self.fmu.value_reference(n) for n in members])
-            positions = list(range(position, position + len(members)))
-            position += len(members)
+            positions = None
+            if first is not None:
+                positions = list(range(position, position + len(members)))
+                position += len(members)
             arrays.append((fmi_type, members, references, (element * len(members))(), positions))
         return arrays
 
@@ -355,7 +380,7 @@ class _Instance:
             (
                 self.fmu.reader(fmi_type, references, values, self.calls),
                 values,
-                tuple(enumerate(positions)),
+                tuple(enumerate(positions or ())),
             )
             for fmi_type, _, references, values, positions in self.typed_outputs
         )
@@ -426,8 +451,9 @@ class _Recorder:
     """The recorded rows: every output of every instance at each recording instant.
 
     Rows collect in a buffer of ``chunk_rows`` and go to the sink a block at a time
-    (columns in each instance's declared order), so memory does not grow with the run.
-    Also the place where a run is stopped for a non-finite value or a broken limit.
+    (columns in each instance's declared order), so memory does not grow with the run;
+    String outputs as tuples of str beside them.  Also the place where a run is stopped
+    for a non-finite value or a broken limit.
     """
 
     def __init__(
@@ -457,6 +483,25 @@ class _Recorder:
         self.ordered = ["time"] + [f"{i.name}.{o}" for i in instances for o in i.outputs]
         self.order = np.array([index[name] for name in self.ordered], dtype=np.intp)
         self.block = np.empty_like(self.rows)
+        self.text_names = [
+            f"{instance.name}.{name}"
+            for instance in instances
+            for _, names, _, _, positions in instance.typed_outputs
+            if positions is None
+            for name in names
+        ]
+        self.text_slots = tuple(
+            (values, j)
+            for instance in instances
+            for _, names, _, values, positions in instance.typed_outputs
+            if positions is None
+            for j in range(len(names))
+        )
+        self.text_rows: list[tuple[str, ...]] = []
+        self.text_sink = None
+        if self.text_names and hasattr(sink, "write_text"):
+            sink.open_text(self.text_names)
+            self.text_sink = sink.write_text
         #: Held while a row is stored or rows go to the sink: the watchdog of a stuck run
         #: takes it for good before it writes what was recorded.
         self.lock = threading.Lock()
@@ -473,6 +518,9 @@ class _Recorder:
             values[0] = t
             for first, last, view in self.slices:
                 values[first:last] = view
+            if self.text_sink is not None:
+                texts = (array[j] or b"" for array, j in self.text_slots)
+                self.text_rows.append(tuple(text.decode(errors="replace") for text in texts))
             self.count += 1
             if self.count == len(self.rows):
                 self._flush()
@@ -505,6 +553,9 @@ class _Recorder:
         block = self.block[: self.count]
         np.take(self.rows[: self.count], self.order, axis=1, out=block)
         self.sink.write(block)
+        if self.text_sink is not None:
+            self.text_sink(self.text_rows)
+            self.text_rows = []
         self.handed += self.count
         self.count = 0
         self.sink_seconds += wall_clock.perf_counter() - began
@@ -565,7 +616,8 @@ class Master:
         self.connections = list(connections)
         self.step = step
         self.algorithm = algorithm
-        self.record_every = _multiple(output_interval, step, "output_interval")
+        self.output_interval = output_interval
+        self.record_every = time_grid(0.0, step, step, output_interval).record_every
         self.limits = list(limits)
         self.chunk_rows = int(chunk_rows)
         self.call_timeout = call_timeout
@@ -582,10 +634,15 @@ class Master:
         sink: RowSink | None = None,
         on_abort: Callable[[MasterResult], int] | None = None,
     ) -> MasterResult:
-        """Instantiate, initialise, simulate to ``stop_time`` and free every instance.
+        """Instantiate, initialise, simulate from ``start_time`` to ``stop_time`` [s] and
+        free every instance.
 
         Parameters
         ----------
+        stop_time, start_time : float
+            The first and last recorded instants; ``stop_time - start_time`` a whole
+            multiple of the step (:func:`pendulum3d.cosim.time_grid.time_grid`, GridError
+            otherwise).
         progress : callable, optional
             Called with the simulated time about every simulated second.
         profile : bool
@@ -599,7 +656,7 @@ class Master:
             ``on_abort(result)`` writes what it needs and returns the exit code of the
             process, which then ends at once (the stuck call cannot be taken back).
         """
-        n_steps = _multiple(stop_time - start_time, self.step, "stop_time")
+        n_steps = time_grid(start_time, stop_time, self.step, self.output_interval).steps
         instances: list[_Instance] = []
         try:
             for spec in self.specs:
@@ -685,7 +742,7 @@ class Master:
         self, instances, n_steps, start_time, progress, profile, sink, on_abort
     ) -> MasterResult:
         h, record_every = self.step, self.record_every
-        rows = n_steps // record_every + 1  # every record_every-th step and the end
+        rows = n_steps // record_every + 1 + (n_steps % record_every != 0)  # and the end
         collector = ColumnCollector() if sink is None else None
         recorder = _Recorder(instances, self.chunk_rows, self.limits, sink or collector, rows)
         calls = recorder.calls = self._calls
@@ -715,6 +772,13 @@ class Master:
         ]
         advance = self._gauss_seidel if self.algorithm == "gauss-seidel" else self._jacobi
         record = recorder.record
+        if recorder.text_names and recorder.text_sink is None:
+            self._on_log(
+                LogMessage(
+                    instances[0].name, FMI2_WARNING, MASTER_CATEGORY,
+                    f"String outputs not recorded here: {', '.join(recorder.text_names)}",
+                )
+            )  # fmt: skip
 
         chunk = max(1, round(1.0 / h))  # report progress about once per simulated second
         stop: StopInfo | None = None
@@ -765,14 +829,20 @@ class Master:
                     raise KeyboardInterrupt
                 if progress is not None:
                     progress(start_time + steps_done * h)
-            if n_steps % record_every == 0:  # the last instant, as every other one
-                t_end = start_time + n_steps * h
-                calls.time = t_end
-                for publish in publishing[n_steps % cycle]:
-                    publish(t_end)
-                record(t_end)
+            t_end = start_time + n_steps * h  # the last instant, on the interval or not
+            calls.time = t_end
+            for publish in publishing[n_steps % cycle]:
+                publish(t_end)
+            record(t_end)
         except StopSimulation as stopped:
             stop = stopped.info
+        except FmuTerminated as ended:
+            k = steps_done
+            steps_done = k + 1
+            stop = self._end_as_requested(
+                ended, start_time + k * h, due[k % cycle], stepping[k % cycle],
+                publishing[(k + 1) % cycle], record,
+            )  # fmt: skip
         except FmuError as error:
             detail = self._last_error_text(error.instance)
             message = str(error) + (f": {detail}" if detail else "")
@@ -792,6 +862,39 @@ class Master:
             recorder.flush()
         wall_time = wall_clock.perf_counter() - started - recorder.sink_seconds
         return result(stop, steps_done, wall_time)
+
+    def _end_as_requested(
+        self, ended: FmuTerminated, t: float, due: list, entries: tuple, publishing: tuple, record
+    ) -> StopInfo:
+        """An FMU asked to end in the macro step from ``t``: the other due instances
+        complete that step (in the order of the algorithm), the outputs at the instant the
+        FMU reached are recorded, and the run stops there as a result (``fmu_terminated``).
+        """
+        position = [i.name for i in due].index(ended.instance)
+        message = f"{ended}: the run ends there as the FMU asked"
+        own_publish = entries[position][2]
+        try:
+            if self.algorithm == "gauss-seidel":
+                if own_publish is not None:
+                    own_publish(ended.time)
+                self._gauss_seidel(entries[position + 1 :], t)
+            else:
+                for copy_inputs, set_and_step, _ in entries[position + 1 :]:
+                    if copy_inputs is not None:
+                        copy_inputs()
+                    set_and_step(t)
+                for k, (_, _, publish) in enumerate(entries):
+                    if publish is not None:
+                        publish(ended.time if k == position else t)
+            for publish in publishing:
+                publish(ended.time)
+            self._calls.time = ended.time
+            record(ended.time)
+        except StopSimulation as stopped:
+            return stopped.info
+        except (FmuError, FmuTerminated) as error:  # another FMU within the same step
+            message += f"; then {error}"
+        return StopInfo("fmu_terminated", ended.time, message)
 
     @staticmethod
     def _gauss_seidel(due: tuple, t: float) -> None:
@@ -1071,18 +1174,9 @@ def timed(function: Callable, timers: dict[str, float], name: str) -> Callable:
     return timed_call
 
 
-def whole_multiple(value: float, step: float) -> int | None:
-    """``value / step`` as an int if it is a whole number >= 1 (to 1e-6), else None."""
-    ratio = value / step
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, ratio):
-        return None
-    return n
-
-
 def _multiple(value: float, step: float, what: str) -> int:
-    """``value / step`` as an int; ValueError unless it is a whole number >= 1."""
+    """``value / step`` as an int; GridError unless it is a whole number >= 1."""
     n = whole_multiple(value, step)
     if n is None:
-        raise ValueError(f"{what} = {value!r} s is not a whole multiple of the step {step!r} s")
+        raise GridError(f"{what} = {value!r} s is not a whole multiple of the step {step!r} s")
     return n

@@ -82,13 +82,38 @@ class CsvWriter:
             self.file = None
 
 
+def is_text(values: np.ndarray) -> bool:
+    """Whether a recorded column holds String values (an array of str)."""
+    return values.dtype == object or values.dtype.kind == "U"
+
+
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
-    """results.csv of whole columns (:class:`CsvWriter` with one block)."""
-    writer = CsvWriter(path)
-    writer.open(list(columns))
-    if columns:
-        writer.write(np.column_stack(list(columns.values())))
-    writer.close()
+    """results.csv of whole columns (:class:`CsvWriter` with one block); String columns
+    (:func:`is_text`) as quoted text, the numbers as ``%.10g``."""
+    if not any(is_text(values) for values in columns.values()):
+        writer = CsvWriter(path)
+        writer.open(list(columns))
+        if columns:
+            writer.write(np.column_stack(list(columns.values())))
+        writer.close()
+        return
+    formatted = [
+        values if is_text(values) else [CSV_FORMAT % value for value in values]
+        for values in columns.values()
+    ]
+    texts = [is_text(values) for values in columns.values()]
+    with open(path, "w", newline="") as file:
+        header = io.StringIO()
+        csv.writer(header, lineterminator="").writerow(columns)
+        file.write(header.getvalue() + "\n")
+        for row in zip(*formatted, strict=True):
+            fields = (_quoted(v) if text else v for v, text in zip(row, texts, strict=True))
+            file.write(",".join(fields) + "\n")
+
+
+def _quoted(text: str) -> str:
+    """A CSV field in double quotes, quotes inside doubled (RFC 4180)."""
+    return '"' + str(text).replace('"', '""') + '"'
 
 
 def matlab_name(name: str) -> str:
@@ -119,7 +144,9 @@ class MatWriter:
         self.datasets: list = []
         self.count = 0
 
-    def open(self, names: list[str], rows: int = 0) -> None:
+    def open(self, names: list[str], rows: int = 0, text_names: tuple[str, ...] = ()) -> None:
+        """Create the datasets of ``names`` (doubles) and the struct fields of
+        ``text_names`` (String outputs, written whole by :meth:`write_text`)."""
         import h5py
 
         # No chunk cache: every block is written whole, and with HDF5's default cache
@@ -129,7 +156,8 @@ class MatWriter:
         structs: dict[str, list[str]] = {}
         self.datasets, self.count = [], 0
         chunk = (1, max(1, min(self.chunk_rows, rows or self.chunk_rows)))
-        for name in names:
+        self.text_paths = {}
+        for name in [*names, *text_names]:
             instance, _, variable = name.rpartition(".")
             if instance:
                 group_name = matlab_name(instance)
@@ -140,6 +168,9 @@ class MatWriter:
                 path = f"{group_name}/{matlab_name(variable)}"
             else:
                 path = matlab_name(variable)
+            if name in text_names:
+                self.text_paths[name] = path
+                continue
             dataset = self.file.create_dataset(
                 path, shape=(1, 0), maxshape=(1, None), dtype="f8", chunks=chunk,
                 compression="gzip", compression_opts=1,
@@ -160,6 +191,19 @@ class MatWriter:
             dataset[0, self.count : n] = block[:, j]
         self.count = n
 
+    def write_text(self, columns: dict[str, list[str]]) -> None:
+        """The String columns of :meth:`open`'s ``text_names``, whole: each an n x L char
+        array (MATLAB ``char``, UTF-16 code units, rows padded with spaces)."""
+        for name, values in columns.items():
+            units = [np.frombuffer(str(v).encode("utf-16-le"), dtype="<u2") for v in values]
+            width = max((len(u) for u in units), default=0)
+            table = np.full((max(width, 1), len(units)), ord(" "), dtype=np.uint16)
+            for j, code in enumerate(units):
+                table[: len(code), j] = code
+            dataset = self.file.create_dataset(self.text_paths[name], data=table)
+            dataset.attrs["MATLAB_class"] = np.bytes_("char")
+            dataset.attrs["MATLAB_int_decode"] = np.int32(2)
+
     def close(self) -> None:
         if self.file is None:
             return
@@ -175,11 +219,15 @@ class MatWriter:
 
 
 def write_mat(path: Path, columns: dict[str, np.ndarray]) -> None:
-    """results.mat of whole columns (:class:`MatWriter` with one block)."""
+    """results.mat of whole columns (:class:`MatWriter` with one block); String columns
+    (:func:`is_text`) as char arrays."""
+    numbers = {name: v for name, v in columns.items() if not is_text(v)}
+    texts = {name: list(v) for name, v in columns.items() if is_text(v)}
     writer = MatWriter(path)
-    writer.open(list(columns), len(next(iter(columns.values()), ())))
-    if columns:
-        writer.write(np.column_stack(list(columns.values())))
+    writer.open(list(numbers), len(next(iter(columns.values()), ())), tuple(texts))
+    if numbers:
+        writer.write(np.column_stack(list(numbers.values())))
+    writer.write_text(texts)
     writer.close()
 
 
@@ -215,10 +263,26 @@ def mat_blocks(path: Path, names: list[str] | None = None, block_rows: int | Non
                 paths[key] = key
         wanted = list(paths) if names is None else names
         datasets = {name: file[paths[matlab_path(name)]] for name in wanted}
+        texts = {
+            name: mat_text(datasets.pop(name))
+            for name in list(datasets)
+            if datasets[name].attrs.get("MATLAB_class") == b"char"
+        }
         rows = datasets["time"].shape[1] if "time" in datasets else 0
         step = rows if block_rows is None else block_rows
         for first in range(0, max(rows, 1), max(step, 1)):
-            yield {name: d[0, first : first + step] for name, d in datasets.items()}
+            block = {name: d[0, first : first + step] for name, d in datasets.items()}
+            yield {**block, **{name: t[first : first + step] for name, t in texts.items()}}
+
+
+def mat_text(dataset) -> np.ndarray:
+    """A char array of results.mat (:meth:`MatWriter.write_text`) as an array of str,
+    trailing spaces removed."""
+    table = np.asarray(dataset, dtype="<u2")
+    return np.array(
+        [table[:, j].tobytes().decode("utf-16-le").rstrip(" ") for j in range(table.shape[1])],
+        dtype=object,
+    )
 
 
 def matlab_path(name: str) -> str:

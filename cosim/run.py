@@ -148,7 +148,7 @@ def run_scenario(
     if not scenario.default_loop:
         return run_system(
             scenario, out_dir=out_dir, fmu_dir=fmu_dir, progress=progress, profile=profile,
-            write=write,
+            write=write, report=report,
         )  # fmt: skip
     info = CONTROLLERS[scenario.controller_id]
     if info.problem != scenario.problem:
@@ -337,15 +337,27 @@ def run_system(
     write: bool = True,
     instances=None,
     connections=None,
-    start_time: float = 0.0,
+    report: Callable[[RunResult], int] | None = None,
 ) -> RunResult:
-    """Run a system that is not the loop (``system.loop: none``, an SSP file).
+    """Run a system that is not the loop (``system.loop: none``, an SSP file), from the
+    scenario's start time to its stop time.
 
     No closed-loop metrics and no plots: the metrics are the run's (stop, speed) and the
     FMUs that ran.  ``instances`` and ``connections`` default to the scenario's system.
+    Written: results.csv and results.mat (String outputs included), metrics.json,
+    scenario.yaml and fmu.log (empty when no FMU logged), also when the run is aborted
+    inside an FMU call (``call_timeout``; ``report`` as for :func:`run_scenario`).
     """
+    from pendulum3d.cosim.results import LogFile, StagedFolder, write_csv, write_mat, write_metadata
+
     if instances is None:
         instances, connections = assemble({}, our_fmus(scenario, fmu_dir), scenario.system)
+    labels = fmu_labels(instances)
+    staged = log = None
+    if write:
+        destination = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
+        staged = StagedFolder(destination, "written by cosim run\n")
+        log = LogFile(staged.path / "fmu.log")
     master = Master(
         instances,
         connections,
@@ -353,39 +365,67 @@ def run_system(
         algorithm=scenario.algorithm,
         output_interval=scenario.output_interval,
         algebraic_loops=scenario.system.algebraic_loops,
+        log=log,
+        call_timeout=scenario.call_timeout,
     )
-    callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
-    result = master.run(
-        scenario.stop_time, start_time=start_time, progress=callback, profile=profile
-    )
-    stop, wall_time = result.stop, result.wall_time_s
-    simulated = result.steps * scenario.step
-    metrics = {
-        "scenario": scenario.name,
-        "controller": None,
-        "algorithm": scenario.algorithm,
-        "fmus": fmu_labels(instances),
-        "completed": stop is None,
-        "stop_reason": None if stop is None else stop.kind,
-        "stop_message": None if stop is None else stop.message,
-        "simulated_time_s": simulated,
-        "steps": result.steps,
-        "wall_time_s": wall_time,
-        "realtime_factor": simulated / wall_time if wall_time > 0 else math.inf,
-    }
-    destination = None
-    if write:
-        from pendulum3d.cosim.results import atomic_folder, write_csv, write_mat, write_metadata
 
-        destination = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
-        with atomic_folder(destination, "written by cosim run\n") as folder:
-            write_csv(folder / "results.csv", result.columns)
-            write_mat(folder / "results.mat", result.columns)
-            write_metadata(folder, metrics, scenario.document)
-    return RunResult(
-        scenario, result.columns, metrics, stop, destination, result.profile, result.log, 1,
-        metrics["fmus"],
-    )  # fmt: skip
+    def finish(result: MasterResult) -> RunResult:
+        """metrics.json and the files of ``result``, swapped in."""
+        stop, wall_time = result.stop, result.wall_time_s
+        simulated = result.steps * scenario.step
+        if stop is not None and stop.kind == "fmu_terminated":
+            simulated = stop.time - scenario.start_time
+        metrics = {
+            "scenario": scenario.name,
+            "controller": None,
+            "algorithm": scenario.algorithm,
+            "fmus": labels,
+            "completed": ended_as_meant(stop),
+            "stop_reason": None if stop is None else stop.kind,
+            "stop_message": None if stop is None else stop.message,
+            "start_time_s": scenario.start_time,
+            "simulated_time_s": simulated,
+            "steps": result.steps,
+            "wall_time_s": wall_time,
+            "realtime_factor": simulated / wall_time if wall_time > 0 else math.inf,
+        }
+        destination = None
+        if staged is not None:
+            log.close()
+            write_csv(staged.path / "results.csv", result.columns)
+            write_mat(staged.path / "results.mat", result.columns)
+            write_metadata(staged.path, metrics, scenario.document)
+            destination = staged.commit()
+        return RunResult(
+            scenario, result.columns, metrics, stop, destination, result.profile, result.log,
+            1, labels,
+        )  # fmt: skip
+
+    def aborted(result: MasterResult) -> int:
+        """From the watchdog: write what was recorded, swap it in, report."""
+        run = finish(result)
+        if report is not None:
+            return report(run)
+        return EXIT_ABORTED if result.stop.kind == "aborted" else EXIT_TIMEOUT
+
+    callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
+    try:
+        result = master.run(
+            scenario.stop_time, start_time=scenario.start_time, progress=callback,
+            profile=profile, on_abort=aborted,
+        )  # fmt: skip
+        return finish(result)
+    except BaseException:
+        if staged is not None:
+            log.close()
+            staged.discard()
+        raise
+
+
+def ended_as_meant(stop: StopInfo | None) -> bool:
+    """Whether a run ended as its FMUs meant it: at the stop time, or where an FMU asked
+    to end (``fmu_terminated``)."""
+    return stop is None or stop.kind == "fmu_terminated"
 
 
 def metric_settings(scenario: Scenario) -> tuple[float, float, float]:
@@ -437,8 +477,8 @@ def metrics_json(
     :func:`pendulum3d.cosim.metrics.compute_metrics`) and the speed.
 
     ``stop_reason`` is the kind of stop (``limit``, ``nan``, ``fmu_error``,
-    ``interrupted``, ``aborted``, ``fmu_timeout``, ``output_error``; None for a complete
-    run) and
+    ``fmu_terminated`` (an FMU asked to end: a complete run), ``interrupted``,
+    ``aborted``, ``fmu_timeout``, ``output_error``; None for a complete run) and
     ``stop_message`` says what happened.
     """
     fell = stop is not None and stop.kind == "limit"
@@ -449,7 +489,7 @@ def metrics_json(
         "algorithm": scenario.algorithm,
         "fell": fell,
         "fall_time_s": stop.time if fell else None,
-        "completed": stop is None,
+        "completed": ended_as_meant(stop),
         "stop_reason": None if stop is None else stop.kind,
         "stop_message": None if stop is None else stop.message,
         "simulated_time_s": simulated,

@@ -13,6 +13,7 @@ a silent drop.
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 import zipfile
@@ -27,11 +28,16 @@ from pendulum3d.cosim.master import (
     InstanceSpec,
     SystemDefinitionError,
     check_connection,
-    whole_multiple,
 )
-from pendulum3d.cosim.scenario.schema import MAX_OUTPUT_INTERVAL, Scenario, ScenarioError
+from pendulum3d.cosim.scenario.schema import Scenario, ScenarioError
 from pendulum3d.cosim.scenario.system_section import SystemSection
 from pendulum3d.cosim.ssp import OSP, SSD, SSD_FILE, SSV
+from pendulum3d.cosim.time_grid import (
+    GridError,
+    default_output_interval,
+    time_grid,
+    whole_multiple,
+)
 
 #: Default master step [s] when the SSD has no OSP FixedStepAlgorithm annotation.
 DEFAULT_STEP = 0.001
@@ -75,9 +81,8 @@ class SspSystem:
         from pendulum3d.cosim.run import run_system  # it imports the scenario package
 
         return run_system(
-            self.scenario, instances=self.instances, connections=self.connections,
-            start_time=self.start_time, **options,
-        )  # fmt: skip
+            self.scenario, instances=self.instances, connections=self.connections, **options
+        )
 
     def close(self) -> None:
         """Remove the extracted archive."""
@@ -99,7 +104,7 @@ def load_ssp(
     *,
     stop_time: float | None = None,
     algorithm: str | None = None,
-    output_interval: float = 0.01,
+    output_interval: float | None = None,
 ) -> SspSystem:
     """Read ``path`` (an .ssp archive) into a system the master runs.
 
@@ -110,8 +115,10 @@ def load_ssp(
         Overrides the DefaultExperiment's stop time (``--stop-time``).
     algorithm : {"gauss-seidel", "jacobi"}, optional
         Default Gauss-Seidel in the order of the Elements.
-    output_interval : float
-        Recording interval [s], a multiple of the step.
+    output_interval : float, optional
+        Recording interval [s] (``--output-interval``), a whole multiple of the step;
+        default 10 ms, or the step when it is longer
+        (:func:`pendulum3d.cosim.time_grid.default_output_interval`).
 
     Raises
     ------
@@ -193,26 +200,41 @@ def _read(source, ssd, beside, folder, stop_time, algorithm, output_interval) ->
             source, f"{where}: ssd:DefaultExperiment stopTime", None,
             "a stop time (in the SSD or --stop-time)",
         )  # fmt: skip
+    interval_given = output_interval is not None
     algorithm = algorithm or "gauss-seidel"
     if algorithm not in ALGORITHMS:
         raise ScenarioError(source, "--algorithm", algorithm, " or ".join(ALGORITHMS))
-    for value, what in ((stop - start, "stopTime - startTime"), (output_interval, "output")):
-        if whole_multiple(value, step) is None:
-            raise ScenarioError(source, where, value, f"{what}: a whole multiple of {step:g} s")
+    if output_interval is None:
+        output_interval = default_output_interval(step)
+    elif not (math.isfinite(output_interval) and output_interval > 0):
+        raise ScenarioError("command line", "--output-interval", output_interval, "a number > 0")
+    if whole_multiple(output_interval, step) is None:
+        raise ScenarioError(
+            "command line" if interval_given else source,
+            "--output-interval" if interval_given else where, output_interval,
+            f"a whole multiple of the step (osp:FixedStepAlgorithm baseStepSize) {step:g} s",
+        )  # fmt: skip
+    try:
+        time_grid(start, stop, step, output_interval)
+    except GridError as error:
+        raise ScenarioError(
+            source, f"{where}: ssd:DefaultExperiment", f"{start:g} .. {stop:g}", str(error)
+        ) from None
     for spec in instances:
         if spec.period is not None and whole_multiple(spec.period, step) is None:
             raise ScenarioError(
                 source, f"{where}: Component {spec.name!r}: osp:StepSizeHint", spec.period,
                 f"a whole multiple of the step {step:g} s",
             )  # fmt: skip
-    _check(source, instances, connections)
+    _check(source, instances, connections, folder)
     scenario = Scenario(
         source=source,
         name=name,
         description=root.get("description", ""),
-        stop_time=stop - start,
+        start_time=start,
+        stop_time=stop,
         step=step,
-        output_interval=min(output_interval, MAX_OUTPUT_INTERVAL),
+        output_interval=output_interval,
         seed=0,
         algorithm=algorithm,
         fall_limit=float("inf"),
@@ -222,7 +244,7 @@ def _read(source, ssd, beside, folder, stop_time, algorithm, output_interval) ->
         components={},
         document={
             "ssp": source, "name": name, "start_time": start, "stop_time": stop, "step": step,
-            "algorithm": algorithm,
+            "output_interval": output_interval, "algorithm": algorithm,
             "instances": {s.name: {"fmu": s.path.name, "period": s.period,
                                    "start": dict(s.start_values)} for s in instances},
             "connections": [{"source": c.source, "target": c.target} for c in connections],
@@ -344,37 +366,50 @@ def _experiment(source, root, where) -> tuple[float, float | None, float]:
     if experiment is None:
         return start, stop, step
     if experiment.get("startTime") is not None:
-        start = _float(source, f"{where}: DefaultExperiment startTime", experiment.get("startTime"))
+        start = _float(
+            source, f"{where}: DefaultExperiment startTime", experiment.get("startTime"), None
+        )
     if experiment.get("stopTime") is not None:
-        stop = _float(source, f"{where}: DefaultExperiment stopTime", experiment.get("stopTime"))
+        stop = _float(
+            source, f"{where}: DefaultExperiment stopTime", experiment.get("stopTime"), None
+        )
     for algorithm in experiment.iter(_tag(OSP, "FixedStepAlgorithm")):
         step = _float(source, f"{where}: osp:FixedStepAlgorithm baseStepSize",
-                      algorithm.get("baseStepSize"))  # fmt: skip
+                      algorithm.get("baseStepSize"), "positive")  # fmt: skip
     return start, stop, step
 
 
-def _float(source: str, key: str, text) -> float:
+def _float(source: str, key: str, text, sign: str | None = "nonnegative") -> float:
+    """``text`` as a finite number: >= 0 (``sign`` "nonnegative"), > 0 ("positive") or
+    any (None: times, which may be negative)."""
     try:
         value = float(text)
     except (TypeError, ValueError):
         raise ScenarioError(source, key, text, "a number") from None
-    if not value >= 0.0 or value == float("inf"):
+    if not math.isfinite(value):
+        raise ScenarioError(source, key, text, "a finite number")
+    if sign == "nonnegative" and value < 0.0:
         raise ScenarioError(source, key, text, "a finite number >= 0")
+    if sign == "positive" and value <= 0.0:
+        raise ScenarioError(source, key, text, "a finite number > 0")
     return value
 
 
-def _check(source: str, instances: list[InstanceSpec], connections: list[Connection]) -> None:
+def _check(
+    source: str, instances: list[InstanceSpec], connections: list[Connection], folder: Path
+) -> None:
     """Every connection and start value against the FMUs' declarations (exit 2, not a
-    failed run)."""
-    import fmpy
-
+    failed run); an FMU inside the archive is named by its path there."""
     from pendulum3d.cosim.fmi import UnsupportedFmuError, check_supported
+    from pendulum3d.cosim.fmu_archive import read_description
 
     described = {}
     for spec in instances:
         try:
-            description = fmpy.read_model_description(str(spec.path))
-            check_supported(description, spec.path)
+            description = read_description(spec.path)
+            inside = spec.path.is_relative_to(folder)
+            shown = Path(f"{source}:{spec.path.relative_to(folder)}") if inside else spec.path
+            check_supported(description, shown)
         except UnsupportedFmuError as error:
             raise ScenarioError(source, f"Component {spec.name!r}", spec.path.name,
                                 str(error)) from None  # fmt: skip

@@ -47,6 +47,13 @@ def add_parser(subparsers) -> None:
         help="coupling algorithm (default: the scenario's, gauss-seidel)",
     )
     parser.add_argument(
+        "--output-interval",
+        type=float,
+        metavar="S",
+        help="recording interval [s] of an SSP file's run, a whole multiple of its step "
+        "(default: 10 ms, or the step when it is longer; a scenario sets output_interval)",
+    )
+    parser.add_argument(
         "--call-timeout",
         type=float,
         metavar="S",
@@ -75,6 +82,13 @@ def main(args) -> int:
 
     if args.scenario.suffix == ".ssp":
         return _run_ssp(args)
+    if args.output_interval is not None:
+        print(
+            "cosim run: error: --output-interval: only for an SSP file (a scenario sets "
+            "output_interval)",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     try:
         scenario = load_scenario(
             args.scenario,
@@ -82,10 +96,7 @@ def main(args) -> int:
             stop_time=args.stop_time,
             algorithm=args.algorithm,
         )
-        if args.call_timeout is not None and not (
-            math.isfinite(args.call_timeout) and args.call_timeout > 0
-        ):
-            raise ScenarioError("command line", "--call-timeout", args.call_timeout, "a number > 0")
+        _check_call_timeout(args.call_timeout)
         if args.out is not None:
             from pendulum3d.cosim.results import check_destination
 
@@ -128,25 +139,46 @@ def _run_ssp(args) -> int:
         print("cosim run: error: --controller: not for an SSP file", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        system = load_ssp(args.scenario, stop_time=args.stop_time, algorithm=args.algorithm)
+        _check_call_timeout(args.call_timeout)
+        system = load_ssp(
+            args.scenario, stop_time=args.stop_time, algorithm=args.algorithm,
+            output_interval=args.output_interval,
+        )  # fmt: skip
         if args.out is not None:
             check_destination(args.out)
     except (ScenarioError, OutputError) as error:
         print(f"cosim run: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    bar = ProgressBar(system.scenario.name)
+    if args.call_timeout is not None:
+        system.scenario.call_timeout = args.call_timeout
+        system.scenario.document["call_timeout"] = args.call_timeout
+    bar = ProgressBar(system.scenario.name, lines=args.progress)
+
+    def report(result) -> int:
+        bar.close()
+        _print_summary(result)
+        return exit_code(result)
+
     with system:
         try:
-            result = system.run(out_dir=args.out, progress=bar, profile=args.profile)
+            result = system.run(out_dir=args.out, progress=bar, profile=args.profile, report=report)
         finally:
             bar.close()
-    _print_summary(result)
-    return exit_code(result)
+    return report(result)
+
+
+def _check_call_timeout(value: float | None) -> None:
+    """ScenarioError unless ``--call-timeout`` is absent or a number > 0."""
+    from pendulum3d.cosim.scenario import ScenarioError
+
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ScenarioError("command line", "--call-timeout", value, "a number > 0")
 
 
 def exit_code(result) -> int:
-    """0 for a complete run or a fallen pendulum, 130 for Ctrl-C, 1 for a failure."""
-    if result.stop is None or result.metrics.get("fell"):
+    """0 for a complete run, one an FMU asked to end, or a fallen pendulum; 130 for
+    Ctrl-C, 1 for a failure."""
+    if result.metrics["completed"] or result.metrics.get("fell"):
         return 0
     return EXIT_INTERRUPTED if result.stop.kind in ("interrupted", "aborted") else EXIT_FAILED
 
@@ -170,12 +202,17 @@ def _print_summary(result) -> None:
         print(f"cosim run: the FMUs logged{where}:", file=sys.stderr)
         for line in lines:
             print(f"  {line}", file=sys.stderr)
-    if result.stop is not None:
+    if result.stop is not None and result.stop.kind == "fmu_terminated":
+        print(f"cosim run: note: {result.stop.message}", file=sys.stderr)
+    elif result.stop is not None:
         prefix = "warning" if m.get("fell") else "error"
         print(
             f"cosim run: {prefix}: {result.stop.message}; results up to then are kept",
             file=sys.stderr,
         )
+    if result.profile is not None:
+        per_step = {k: 1e6 * v / max(m["steps"], 1) for k, v in result.profile.items()}
+        print("  µs per macro step: " + ", ".join(f"{k} {v:.1f}" for k, v in per_step.items()))
     if m["controller"] is None:
         if result.out_dir is not None:
             print(f"  results in {result.out_dir}/")
@@ -191,8 +228,5 @@ def _print_summary(result) -> None:
             f"RMS vartheta {m['rms_vartheta_window_deg']:.4f} deg, RMS tracking error "
             f"{1e3 * m['rms_tracking_error_window_m']:.3f} mm"
         )
-    if result.profile is not None:
-        parts = ", ".join(f"{k} {v:.1f}" for k, v in m["profile_us_per_step"].items())
-        print(f"  µs per macro step: {parts}")
     if result.out_dir is not None:
         print(f"  results in {result.out_dir}/")

@@ -57,6 +57,7 @@ from pendulum3d.cosim.system import (
     interface_of,
     share_parameters,
 )
+from pendulum3d.cosim.time_grid import default_output_interval, whole_multiple
 from pendulum3d.fmus.catalogue import FMUS
 
 __all__ = [
@@ -192,7 +193,15 @@ def load_scenario(
         system=system,
         **{
             key: settings[key]
-            for key in ("name", "stop_time", "step", "output_interval", "seed", "algorithm")
+            for key in (
+                "name",
+                "start_time",
+                "stop_time",
+                "step",
+                "output_interval",
+                "seed",
+                "algorithm",
+            )
         },
     )
 
@@ -258,7 +267,15 @@ def _generic_system(source, document, settings, controller, fmu_dir) -> Scenario
         system=system,
         **{
             key: settings[key]
-            for key in ("name", "stop_time", "step", "output_interval", "seed", "algorithm")
+            for key in (
+                "name",
+                "start_time",
+                "stop_time",
+                "step",
+                "output_interval",
+                "seed",
+                "algorithm",
+            )
         },
     )
 
@@ -272,16 +289,34 @@ def _settings(source: str, document: dict, stem: str) -> dict:
         raise ScenarioError(source, "description", document["description"], "a string")
     if "stop_time" not in document:
         raise ScenarioError(source, "stop_time", None, "required: the simulated time in s")
-    stop = number(source, "stop_time", document["stop_time"], positive=True)
+    section = document.get("system")
+    system = isinstance(section, dict) and section.get("loop") == "none"
+    start = number(source, "start_time", document.get("start_time", 0.0))
+    if start != 0.0 and not system:
+        raise ScenarioError(
+            source, "start_time", document["start_time"],
+            "0 for the loop (another start time only for a system with system.loop: none)",
+        )  # fmt: skip
+    stop = number(source, "stop_time", document["stop_time"], positive=not system)
+    if not stop > start:
+        raise ScenarioError(source, "stop_time", stop, f"a time after start_time = {start:g} s")
     step = number(source, "step", document.get("step", 0.001), positive=True)
-    if step > stop:
-        raise ScenarioError(source, "step", step, f"a step <= stop_time = {stop:g} s")
-    multiple_of_step(source, "stop_time", stop, step)
+    if step > stop - start:
+        raise ScenarioError(source, "step", step, f"a step <= stop_time - start_time = "
+                            f"{stop - start:g} s")  # fmt: skip
+    # The loop records at most every 10 ms (the thesis's figures); a system at any
+    # multiple of its step, by default 10 ms or its step if that is longer.
     interval = number(
-        source, "output_interval", document.get("output_interval", 0.01), positive=True,
-        maximum=MAX_OUTPUT_INTERVAL,
+        source, "output_interval",
+        document.get("output_interval", default_output_interval(step) if system else 0.01),
+        positive=True, maximum=None if system else MAX_OUTPUT_INTERVAL,
     )  # fmt: skip
     multiple_of_step(source, "output_interval", interval, step)
+    if whole_multiple(stop - start, step) is None:
+        raise ScenarioError(
+            source, "stop_time", document["stop_time"],
+            f"a whole multiple of step = {step:g} s after start_time = {start:g} s",
+        )  # fmt: skip
     seed = document.get("seed", 1)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError(source, "seed", seed, "a whole number >= 0")
@@ -299,9 +334,10 @@ def _settings(source: str, document: dict, stem: str) -> dict:
     for key, value in mapping(source, "metrics", document.get("metrics", {}) or {}).items():
         if key != "window_start":
             raise unknown_key(source, f"metrics.{key}", key, ["window_start"])
-        window_start = number(source, "metrics.window_start", value, minimum=0.0, maximum=stop)
+        window_start = number(source, "metrics.window_start", value, minimum=start, maximum=stop)
     return {
         "name": name,
+        "start_time": start,
         "stop_time": stop,
         "step": step,
         "output_interval": interval,

@@ -20,8 +20,8 @@ from typing import Any
 import yaml
 
 from pendulum3d.cosim.fmu_archive import Parameter
-from pendulum3d.cosim.master import whole_multiple
 from pendulum3d.cosim.system import INSTANCES, PLANT_STATES
+from pendulum3d.cosim.time_grid import whole_multiple
 
 ANGLE_UNITS = ("rad", "rad/s", "rad/s2")
 #: Results at no more than 10 ms spacing: the thesis's figures resolve the 8 ms frames.
@@ -33,6 +33,7 @@ SHIPPED_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 TOP_LEVEL = (
     "name",
     "description",
+    "start_time",
     "stop_time",
     "step",
     "output_interval",
@@ -111,6 +112,9 @@ class Scenario:
     system: Any = None
     #: Wall-clock limit of one FMI call [s] (``call_timeout``), None for none.
     call_timeout: float | None = None
+    #: The first communication point [s] (``start_time``; only a system's may be other
+    #: than 0).
+    start_time: float = 0.0
 
     @property
     def problem(self) -> str:

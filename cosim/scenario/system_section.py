@@ -171,7 +171,7 @@ def start_table(description) -> dict[str, Parameter]:
     FMI 3.0 types as the FMI 2.0 kinds the schema checks (Real, Integer, ...)."""
     table = dict(parameter_table(description))
     for variable in description.modelVariables:
-        if variable.causality == "input" and variable.type != "String":
+        if variable.causality == "input":
             table[variable.name] = Parameter(
                 variable.name, variable.type, variable.unit or "", None, None, (), variable.start
             )

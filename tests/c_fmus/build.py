@@ -3,9 +3,11 @@
 Each model is one C file (``gain.c``, ...) on the contract of ``model.h``, compiled with
 ``fmi2_glue.c`` or ``fmi3_glue.c`` against the FMI headers FMPy ships (``fmpy/c-code``).
 The model descriptions are written from :data:`MODELS`, so that the FMI 2.0 and 3.0
-variants of a model declare the same variables.  These FMUs are not made by this package:
-other model identifiers and variable names, Integer and Boolean variables, declared
-output dependencies.
+variants of a model declare the same variables (or, for ``CTypes``, every scalar type of
+each version).  These FMUs are not made by this package: other model identifiers and
+variable names, variables of every type, declared output dependencies, default
+experiments (start times other than 0, steps of 0.1 to 1 s), a file in ``resources/``,
+a model that asks to end the simulation.
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ import fmpy
 
 HERE = Path(__file__).resolve().parent
 HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
-#: FMI 2.0 type -> FMI 3.0 type of the same variable.
-FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+#: FMI 2.0 type -> FMI 3.0 type of the same variable (FMI 3.0 names stay as they are).
+FMI3_TYPES = {"Real": "Float64", "Integer": "Int32"}
+#: The one enumeration type the models use: item name -> value.
+MODE_ITEMS = {"off": 1, "on": 2, "auto": 3}
 #: Units the models declare, with their SI base-unit exponents.
 UNITS = {
     "rad": {"rad": "1"}, "m": {"m": "1"}, "s": {"s": "1"}, "rad/s": {"rad": "1", "s": "-1"},
@@ -41,18 +45,30 @@ class Var:
 
     name: str
     reference: int
-    type: str  # FMI 2.0 name: Real, Integer, Boolean
+    type: str  # FMI 2.0 name (Real, Integer, Boolean, String, Enumeration) or FMI 3.0's
     causality: str  # input, output, parameter
-    start: float | int | bool | None = None
+    start: float | int | bool | str | None = None
     unit: str = ""
     depends: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class CModel:
+    """A C model: its source, variables (``fmi3_variables``: other ones for FMI 3.0),
+    FMI versions, DefaultExperiment ``(startTime, stopTime, stepSize)`` and files of its
+    ``resources/`` folder (name -> text)."""
+
     source: str
     variables: tuple[Var, ...]
     versions: tuple[str, ...] = ("2.0", "3.0")
+    experiment: tuple[float, float, float] | None = None
+    resources: tuple[tuple[str, str], ...] = ()
+    fmi3_variables: tuple[Var, ...] | None = None
+
+    def variables_of(self, version: str) -> tuple[Var, ...]:
+        if version == "3.0" and self.fmi3_variables is not None:
+            return self.fmi3_variables
+        return self.variables
 
 
 def _matrix(name: str, first: int, rows: int, columns: int) -> tuple[Var, ...]:
@@ -69,6 +85,31 @@ _CONTROLLER_IO = tuple(
         (("psi", "rad"), ("vartheta", "rad"), ("x", "m"), ("y", "m"), ("r_x", "m"), ("r_y", "m"))
     )
 ) + (Var("V_x", 6, "Real", "output", unit="V"), Var("V_y", 7, "Real", "output", unit="V"))
+
+
+def _feedthrough(types: tuple[tuple[str, object], ...]) -> tuple[Var, ...]:
+    """``u_<type>`` inputs (value references 0 ...) and ``y_<type>`` outputs (+ 20) of
+    ``types`` ((type, start) in the value-reference order of types.c)."""
+    inputs = tuple(
+        Var(f"u_{t.lower()}", reference, t, "input", start)
+        for reference, (t, start) in enumerate(types)
+        if t is not None
+    )
+    outputs = tuple(
+        Var(f"y_{v.type.lower()}", v.reference + 20, v.type, "output", depends=(v.name,))
+        for v in inputs
+    )
+    return inputs + outputs
+
+
+#: types.c's inputs by value reference: FMI 2.0's types, then FMI 3.0's others.
+_TYPES_2 = (("Real", 1.25), ("Integer", -7), ("Boolean", True), ("Enumeration", 2),
+            ("String", "start"))  # fmt: skip
+_TYPES_3 = (
+    ("Float64", 1.25), ("Int32", -7), ("Boolean", True), ("Enumeration", 2), ("String", "start"),
+    ("Float32", 0.5), ("Int8", -100), ("UInt8", 200), ("Int16", -30000), ("UInt16", 60000),
+    ("UInt32", 4000000000), ("Int64", -9000000000), ("UInt64", 18000000000),
+)  # fmt: skip
 
 #: Model name (FMI 2.0 model identifier; FMI 3.0 adds ``3``) -> its C source and variables.
 MODELS = {
@@ -119,6 +160,53 @@ MODELS = {
         _CONTROLLER_IO + _matrix("K", 8, 2, 8) + _matrix("L", 24, 8, 4),
         versions=("2.0",),
     ),
+    # The models below are written as FMI's own test models are: each declares how it is
+    # meant to run (DefaultExperiment), and no importer's step or start time is assumed.
+    "CDecay": CModel(
+        "decay.c",
+        (
+            Var("x", 0, "Real", "output"),
+            Var("k", 1, "Real", "parameter", 1.0),
+            Var("x0", 2, "Real", "parameter", 1.0),
+            Var("clock", 3, "Real", "output", unit="s"),
+        ),
+        experiment=(0.5, 3.0, 0.1),
+    ),
+    "CCounter": CModel(
+        "counter.c",
+        (
+            Var("count", 0, "Integer", "output"),
+            Var("y", 1, "Real", "output"),
+            Var("limit", 2, "Integer", "parameter", 5),
+            Var("step_height", 3, "Real", "parameter", 0.5),
+        ),
+        experiment=(0.0, 2.0, 0.2),
+    ),
+    "CTypes": CModel(
+        "types.c",
+        _feedthrough(_TYPES_2),
+        fmi3_variables=_feedthrough(_TYPES_3),
+        experiment=(0.0, 3.0, 1.0),
+    ),  # fmt: skip
+    "CTable": CModel(
+        "table.c",
+        (Var("y", 0, "Real", "output"), Var("n", 1, "Integer", "output")),
+        experiment=(0.0, 5.0, 1.0),
+        resources=(("table.txt", "0.5\n1.5\n-2.25\n4e-3\n"),),
+    ),
+    "CBall": CModel(
+        "ball.c",
+        (
+            Var("h", 0, "Real", "output", unit="m"),
+            Var("v", 1, "Real", "output"),
+            Var("g", 2, "Real", "parameter", 9.81),
+            Var("e", 3, "Real", "parameter", 0.7),
+            Var("h0", 4, "Real", "parameter", 1.0, "m"),
+            Var("v_min", 5, "Real", "parameter", 0.1),
+            Var("bounces", 6, "Integer", "output"),
+        ),
+        experiment=(0.0, 3.0, 0.1),
+    ),
 }
 
 
@@ -137,14 +225,29 @@ def _units(root: Element, model: CModel) -> None:
 def _start(variable: Var) -> str:
     if variable.type == "Boolean":
         return "true" if variable.start else "false"
+    if variable.type == "String":
+        return variable.start
     return repr(variable.start)
+
+
+def _mode_type(root: Element, variables: tuple[Var, ...], version: str) -> None:
+    """The enumeration type ``Mode`` (:data:`MODE_ITEMS`) if a variable is an Enumeration."""
+    if not any(v.type == "Enumeration" for v in variables):
+        return
+    definitions = SubElement(root, "TypeDefinitions")
+    if version == "2.0":
+        listing = SubElement(SubElement(definitions, "SimpleType", name="Mode"), "Enumeration")
+    else:
+        listing = SubElement(definitions, "EnumerationType", name="Mode")
+    for name, value in MODE_ITEMS.items():
+        SubElement(listing, "Item", name=name, value=str(value))
 
 
 def model_description(name: str, model: CModel, version: str) -> bytes:
     """modelDescription.xml of ``name`` for FMI ``version`` ("2.0" or "3.0")."""
     identifier = model_identifier(name, version)
     token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"pendulum3d-tests/{identifier}")) + "}"
-    variables = model.variables
+    variables = model.variables_of(version)
     root = Element("fmiModelDescription", fmiVersion=version, modelName=identifier)
     root.set("guid" if version == "2.0" else "instantiationToken", token)
     root.set("generationTool", "tests/c_fmus/build.py")
@@ -153,6 +256,11 @@ def model_description(name: str, model: CModel, version: str) -> bytes:
         canHandleVariableCommunicationStepSize="true",
     )  # fmt: skip
     _units(root, model)
+    _mode_type(root, variables, version)
+    if model.experiment is not None:
+        start, stop, step = model.experiment
+        SubElement(root, "DefaultExperiment", startTime=repr(start), stopTime=repr(stop),
+                   stepSize=repr(step))  # fmt: skip
     listing = SubElement(root, "ModelVariables")
     index = {v.name: i + 1 for i, v in enumerate(variables)}
     reference = {v.name: v.reference for v in variables}
@@ -168,17 +276,23 @@ def model_description(name: str, model: CModel, version: str) -> bytes:
         if variability:
             attributes["variability"] = variability
         typed = {}
-        if variable.start is not None:
+        if variable.start is not None and not (variable.type == "String" and version == "3.0"):
             typed["start"] = _start(variable)
         if variable.unit:
             typed["unit"] = variable.unit
+        if variable.type == "Enumeration":
+            typed["declaredType"] = "Mode"
         if variable.causality == "parameter":
             attributes["initial"] = "exact"
         if version == "2.0":
             scalar = SubElement(listing, "ScalarVariable", attributes)
             SubElement(scalar, variable.type, typed)
         else:
-            SubElement(listing, FMI3_TYPES[variable.type], {**attributes, **typed})
+            element = SubElement(
+                listing, FMI3_TYPES.get(variable.type, variable.type), {**attributes, **typed}
+            )
+            if variable.type == "String" and variable.start is not None:
+                SubElement(element, "Start", value=variable.start)  # FMI 3.0: an element
     if version == "3.0":
         SubElement(
             listing, "Float64", name="time", valueReference=str(N_TIME), causality="independent"
@@ -222,6 +336,9 @@ def build_fmu(name: str, version: str, out_dir: Path, compiler: str = "cc") -> P
         check=True, capture_output=True, text=True,
     )  # fmt: skip
     (staging / "modelDescription.xml").write_bytes(model_description(name, model, version))
+    for file_name, text in model.resources:
+        (staging / "resources").mkdir(exist_ok=True)
+        (staging / "resources" / file_name).write_text(text)
     fmu = out_dir / f"{identifier}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
         for path in sorted(staging.rglob("*")):

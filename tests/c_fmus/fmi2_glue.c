@@ -4,12 +4,14 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "glue.h"
 #include "model.h"
 
 typedef struct {
     Model model;
     fmi2CallbackFunctions callbacks;
     char *name;
+    fmi2Boolean terminated; /* the model asked to end the simulation */
 } Instance;
 
 static Instance *instance_of(fmi2Component c) { return (Instance *)c; }
@@ -26,12 +28,13 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String resources, const fmi2CallbackFunctions *callbacks,
                               fmi2Boolean visible, fmi2Boolean logging) {
-    (void)guid, (void)resources, (void)visible, (void)logging;
+    (void)guid, (void)visible, (void)logging;
     if (type != fmi2CoSimulation) return NULL;
     Instance *instance = calloc(1, sizeof(Instance));
     if (instance == NULL) return NULL;
     instance->name = strdup(name ? name : "");
     instance->callbacks = *callbacks;
+    set_resources(&instance->model, resources);
     model_defaults(&instance->model);
     return instance;
 }
@@ -66,9 +69,8 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    Model *m = &instance_of(c)->model;
-    memset(m, 0, sizeof(Model));
-    model_defaults(m);
+    reset_model(&instance_of(c)->model);
+    instance_of(c)->terminated = fmi2False;
     return fmi2OK;
 }
 
@@ -108,14 +110,23 @@ ACCESSORS(Boolean, fmi2Boolean, boolean, N_VARIABLES)
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                          fmi2String value[]) {
-    (void)c, (void)vr, (void)value;
-    return n == 0 ? fmi2OK : fmi2Error;
+    Model *m = &instance_of(c)->model;
+    model_outputs(m);
+    for (size_t i = 0; i < n; i++) {
+        if (out_of_range(c, vr[i], N_VARIABLES) != fmi2OK) return fmi2Error;
+        value[i] = m->string[vr[i]];
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                          const fmi2String value[]) {
-    (void)c, (void)vr, (void)value;
-    return n == 0 ? fmi2OK : fmi2Error;
+    Model *m = &instance_of(c)->model;
+    for (size_t i = 0; i < n; i++) {
+        if (out_of_range(c, vr[i], N_VARIABLES) != fmi2OK) return fmi2Error;
+        copy_string(m->string[vr[i]], value[i]);
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior_state) {
@@ -123,13 +134,24 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
     Instance *instance = instance_of(c);
     Model *m = &instance->model;
     m->time = t;
-    if (model_step(m, h) != 0) {
+    int done = model_step(m, h);
+    if (done == STEP_DISCARD) {
         instance->callbacks.logger(instance->callbacks.componentEnvironment, instance->name,
                                    fmi2Discard, "logStatusDiscard",
                                    "step from t = %g s discarded", t);
         return fmi2Discard;
     }
     m->time = t + h;
+    if (done == STEP_DONE_TERMINATE) { /* FMI 2.0: fmi2Discard, then fmi2Terminated true */
+        instance->terminated = fmi2True;
+        return fmi2Discard;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    if (s != fmi2Terminated) return fmi2Discard;
+    *value = instance_of(c)->terminated;
     return fmi2OK;
 }
 

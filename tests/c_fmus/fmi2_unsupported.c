@@ -7,7 +7,6 @@
 
 UNSUPPORTED(fmi2GetStatus)
 UNSUPPORTED(fmi2GetIntegerStatus)
-UNSUPPORTED(fmi2GetBooleanStatus)
 UNSUPPORTED(fmi2GetStringStatus)
 UNSUPPORTED(fmi2GetFMUstate)
 UNSUPPORTED(fmi2SetFMUstate)

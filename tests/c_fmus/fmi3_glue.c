@@ -1,9 +1,10 @@
 /* FMI 3.0 co-simulation glue for the test models (model.h): one Model per instance.
- * Float64, Int32 and Boolean variables; fixed steps; no events, clocks or arrays. */
+ * Every scalar type but Binary and Clock; fixed steps; no events, clocks or arrays. */
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
+#include "glue.h"
 #include "model.h"
 
 typedef struct {
@@ -28,13 +29,14 @@ fmi3Instance fmi3InstantiateCoSimulation(
     const fmi3ValueReference required[], size_t n_required,
     fmi3InstanceEnvironment environment, fmi3LogMessageCallback log,
     fmi3IntermediateUpdateCallback intermediate_update) {
-    (void)name, (void)token, (void)resources, (void)visible, (void)logging;
+    (void)name, (void)token, (void)visible, (void)logging;
     (void)early_return_allowed, (void)required, (void)n_required, (void)intermediate_update;
     if (event_mode_used) return NULL;
     Instance *instance = calloc(1, sizeof(Instance));
     if (instance == NULL) return NULL;
     instance->environment = environment;
     instance->log = log;
+    set_resources(&instance->model, resources);
     model_defaults(&instance->model);
     return instance;
 }
@@ -65,9 +67,7 @@ fmi3Status fmi3Terminate(fmi3Instance c) {
 }
 
 fmi3Status fmi3Reset(fmi3Instance c) {
-    Model *m = &instance_of(c)->model;
-    memset(m, 0, sizeof(Model));
-    model_defaults(m);
+    reset_model(&instance_of(c)->model);
     return fmi3OK;
 }
 
@@ -104,8 +104,39 @@ static fmi3Status check(fmi3Instance c, fmi3ValueReference vr) {
     }
 
 ACCESSORS(Float64, fmi3Float64, real)
+ACCESSORS(Float32, fmi3Float32, real)
+ACCESSORS(Int8, fmi3Int8, integer)
+ACCESSORS(UInt8, fmi3UInt8, integer)
+ACCESSORS(Int16, fmi3Int16, integer)
+ACCESSORS(UInt16, fmi3UInt16, integer)
 ACCESSORS(Int32, fmi3Int32, integer)
+ACCESSORS(UInt32, fmi3UInt32, wide)
+ACCESSORS(Int64, fmi3Int64, wide)
+ACCESSORS(UInt64, fmi3UInt64, uwide)
 ACCESSORS(Boolean, fmi3Boolean, boolean)
+
+fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
+                         fmi3String value[], size_t n_values) {
+    Model *m = &instance_of(c)->model;
+    if (n_values != n) return fmi3Error;
+    model_outputs(m);
+    for (size_t i = 0; i < n; i++) {
+        if (check(c, vr[i]) != fmi3OK) return fmi3Error;
+        value[i] = m->string[vr[i]];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
+                         const fmi3String value[], size_t n_values) {
+    Model *m = &instance_of(c)->model;
+    if (n_values != n) return fmi3Error;
+    for (size_t i = 0; i < n; i++) {
+        if (check(c, vr[i]) != fmi3OK) return fmi3Error;
+        copy_string(m->string[vr[i]], value[i]);
+    }
+    return fmi3OK;
+}
 
 fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean no_prior,
                       fmi3Boolean *event_handling_needed, fmi3Boolean *terminate,
@@ -117,7 +148,8 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     *terminate = fmi3False;
     *early_return = fmi3False;
     m->time = t;
-    if (model_step(m, h) != 0) {
+    int done = model_step(m, h);
+    if (done == STEP_DISCARD) {
         *last_successful_time = t;
         if (instance->log != NULL)
             instance->log(instance->environment, fmi3Discard, "logStatusDiscard",
@@ -126,5 +158,6 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     }
     m->time = t + h;
     *last_successful_time = m->time;
+    *terminate = done == STEP_DONE_TERMINATE; /* FMI 3.0: terminateSimulation */
     return fmi3OK;
 }

@@ -8,11 +8,20 @@
 
 #define N_VARIABLES 64
 #define N_REAL 160
+#define STRING_SIZE 64
+#define RESOURCES_SIZE 1024
+
+/* What model_step returns. */
+enum { STEP_DONE = 0, STEP_DISCARD = 1, STEP_DONE_TERMINATE = 2 };
 
 typedef struct {
-    double real[N_REAL];
-    int integer[N_VARIABLES];
+    double real[N_REAL];          /* Real; FMI 3.0 Float64, Float32 */
+    int integer[N_VARIABLES];     /* Integer, Enumeration; Int8 ... Int32, UInt8, UInt16 */
     int boolean[N_VARIABLES];
+    long long wide[N_VARIABLES];  /* FMI 3.0 Int64, UInt32, Enumeration */
+    unsigned long long uwide[N_VARIABLES]; /* FMI 3.0 UInt64 */
+    char string[N_VARIABLES][STRING_SIZE]; /* String (longer values are cut) */
+    char resources[RESOURCES_SIZE]; /* the FMU's resources/ folder, ending in '/' */
     double time;
     int steps;
 } Model;
@@ -23,7 +32,8 @@ void model_defaults(Model *m);
 void model_initialize(Model *m);
 /* Outputs that depend directly on inputs (called before every get). */
 void model_outputs(Model *m);
-/* Advance from m->time by h with the inputs held; 0 when done, nonzero to discard. */
+/* Advance from m->time by h with the inputs held: STEP_DONE, STEP_DISCARD, or
+ * STEP_DONE_TERMINATE (done, and the model asks to end the simulation). */
 int model_step(Model *m, double h);
 
 #endif

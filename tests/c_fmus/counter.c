@@ -1,0 +1,25 @@
+/* Stair counter: count goes up by one every step, y = step_height count; once count
+ * reaches limit (> 0) the model asks to end the simulation, at the end of that step. */
+#include "model.h"
+
+enum { COUNT = 0, Y = 1, LIMIT = 2, STEP_HEIGHT = 3 };
+
+void model_defaults(Model *m) {
+    m->integer[LIMIT] = 5;
+    m->real[STEP_HEIGHT] = 0.5;
+}
+
+void model_initialize(Model *m) {
+    m->integer[COUNT] = 0;
+    m->real[Y] = 0.0;
+}
+
+void model_outputs(Model *m) { (void)m; }
+
+int model_step(Model *m, double h) {
+    (void)h;
+    m->integer[COUNT] += 1;
+    m->real[Y] = m->real[STEP_HEIGHT] * m->integer[COUNT];
+    int limit = m->integer[LIMIT];
+    return limit > 0 && m->integer[COUNT] >= limit ? STEP_DONE_TERMINATE : STEP_DONE;
+}
