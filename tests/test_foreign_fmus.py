@@ -418,6 +418,24 @@ def test_string_outputs_are_kept_in_csv_and_mat(c_fmus, tmp_path, route):
         assert mat["two/y_string"].shape == (len(text), 3)
 
 
+def test_the_loops_streamed_files_name_the_strings_they_leave_out(c_fmus, fmu_dir, tmp_path,
+                                                                 capsys):  # fmt: skip
+    from .conftest import SCENARIOS
+
+    document = yaml.safe_load((SCENARIOS / "regulation.yaml").read_text())
+    document.update(stop_time=0.05)
+    document["camera"]["mode"] = "geometric"
+    document["system"] = {"instances": {"types": {"fmu": str(c_fmus["CTypes3"])}}}
+    path = tmp_path / "typed.yaml"
+    path.write_text(yaml.safe_dump(document))
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-plot"]) == 0
+    line = "String outputs not recorded here: types.y_string"
+    assert line in capsys.readouterr().err
+    assert line in (out / "fmu.log").read_text()
+    assert "types.y_int64" in (out / "results.csv").read_text().splitlines()[0]
+
+
 @pytest.mark.parametrize("route", ROUTES)
 def test_fmu_log_is_written_when_no_fmu_logs(c_fmus, tmp_path, route):
     code, out = _run(tmp_path, route, {"d": (c_fmus["CDecay"], None)}, start=0.0, stop=1.0,
