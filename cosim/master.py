@@ -21,6 +21,12 @@ arguments, and for each phase of the cycle of periods the list of due instances.
 itself (:meth:`Master._simulate`, one macro step in the order above) does no lookups by
 name and no allocation beyond Python floats.
 
+The grid runs from the start time t_0 (t_k = t_0 + k h) to the stop time, which is always
+the last recorded row (:mod:`pendulum3d.cosim.time_grid`).  An FMU that asks to end the
+simulation (:class:`pendulum3d.cosim.fmi.FmuTerminated`) ends the run as a result: the
+other due instances complete that macro step, the instant reached is recorded, and the
+stop is ``fmu_terminated``.  String outputs are recorded beside the numbers.
+
 Before that, every connection is checked (both ends exist, output to input, the same kind
 of value (:data:`pendulum3d.cosim.fmi.KINDS`), the same declared unit), every input no
 connection feeds is reported with the start value it keeps, and cycles of direct
@@ -617,7 +623,7 @@ class Master:
         self.step = step
         self.algorithm = algorithm
         self.output_interval = output_interval
-        self.record_every = time_grid(0.0, step, step, output_interval).record_every
+        self.record_every = _multiple(output_interval, step, "output_interval")
         self.limits = list(limits)
         self.chunk_rows = int(chunk_rows)
         self.call_timeout = call_timeout

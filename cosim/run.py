@@ -514,7 +514,9 @@ class ProgressBar:
     for logs and for a supervising process that waits for the loop to run.
     """
 
-    def __init__(self, label: str, delay: float = 2.0, stream=sys.stderr, lines: bool = False):
+    def __init__(self, label: str, delay: float = 2.0, stream=None, lines: bool = False):
+        # sys.stderr when the bar is made, not when this module was imported
+        stream = sys.stderr if stream is None else stream
         self.label, self.delay, self.stream = label, delay, stream
         self.lines = lines and not stream.isatty()
         self.started = wall_clock.perf_counter()

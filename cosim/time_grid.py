@@ -38,11 +38,6 @@ class TimeGrid:
     steps: int
     record_every: int
 
-    @property
-    def rows(self) -> int:
-        """Rows a complete run records: every ``record_every``-th instant and the stop."""
-        return self.steps // self.record_every + 1 + (self.steps % self.record_every != 0)
-
 
 def whole_multiple(value: float, step: float) -> int | None:
     """``value / step`` as an int if it is a whole number >= 1 (to 1e-6), else None."""

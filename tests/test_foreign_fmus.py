@@ -513,17 +513,16 @@ def test_ssp_options_stop_time_algorithm_out(c_fmus, tmp_path):
     assert difference.max() > 1e-3
 
 
-def test_ssp_options_progress_profile_and_refused_controller(c_fmus, tmp_path, capfd):
-    """The progress lines go to the process's stderr (capfd)."""
+def test_ssp_options_progress_profile_and_refused_controller(c_fmus, tmp_path, capsys):
     path = _chain_ssp(c_fmus, tmp_path)
     assert main(["run", str(path), "--out", str(tmp_path / "a"), "--progress", "--profile"]) == 0
-    captured = capfd.readouterr()
+    captured = capsys.readouterr()
     assert "suite: t = 1.00 / 1 s" in captured.err
     assert "µs per macro step: source" in captured.out
     assert main(["run", str(path), "--out", str(tmp_path / "b"), "--no-plot"]) == 0
     assert not list((tmp_path / "b").glob("*.png"))
     assert main(["run", str(path), "--controller", "pid"]) == 2
-    assert "--controller: not for an SSP file" in capfd.readouterr().err
+    assert "--controller: not for an SSP file" in capsys.readouterr().err
     assert main(["run", str(path), "--call-timeout", "-1"]) == 2
 
 

@@ -177,7 +177,7 @@ def load_scenario(
 
     window_start = settings.pop("window_start")
     call_timeout = settings.pop("call_timeout")
-    resolved = {**document, **settings}
+    resolved = _resolved(document, settings)
     resolved["controller"] = {"name": controller_id, **dict(document.get("controller") or {})}
     resolved["controller"]["name"] = controller_id
     return Scenario(
@@ -263,7 +263,7 @@ def _generic_system(source, document, settings, controller, fmu_dir) -> Scenario
         controller_id=None,
         controller_design={},
         components={},
-        document={**document, **settings},
+        document=_resolved(document, settings),
         system=system,
         **{
             key: settings[key]
@@ -278,6 +278,15 @@ def _generic_system(source, document, settings, controller, fmu_dir) -> Scenario
             )
         },
     )
+
+
+def _resolved(document: dict, settings: dict) -> dict:
+    """The scenario as run (scenario.yaml): its keys with the settings' values; the start
+    time only if the scenario gives one (a run of the loop's scenario.yaml stays as it was)."""
+    resolved = {**document, **settings}
+    if "start_time" not in document:
+        del resolved["start_time"]
+    return resolved
 
 
 def _settings(source: str, document: dict, stem: str) -> dict:
