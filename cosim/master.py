@@ -378,24 +378,29 @@ class _Instance:
 
     def _typed_reader(self):
         """``read(t)`` of the outputs of other kinds, mirrored into ``out_values``; None
-        when there are none (our FMUs)."""
+        when there are none (our FMUs).  String values are copied out of the FMU's memory
+        at once (FMI: valid until the next call), into the arrays the slots name."""
         if not self.typed_outputs:
             return None
         out_values = self.out_values
-        parts = tuple(
-            (
-                self.fmu.reader(fmi_type, references, values, self.calls),
-                values,
-                tuple(enumerate(positions or ())),
-            )
-            for fmi_type, _, references, values, positions in self.typed_outputs
-        )
+        parts, texts = [], []
+        for fmi_type, _, references, values, positions in self.typed_outputs:
+            if positions is None:
+                raw = (type(values)._type_ * len(values))()
+                parts.append((self.fmu.reader(fmi_type, references, raw, self.calls), raw, ()))
+                texts.append((raw, values, range(len(values))))
+            else:
+                read = self.fmu.reader(fmi_type, references, values, self.calls)
+                parts.append((read, values, tuple(enumerate(positions))))
 
         def read_typed(t):
             for read, values, mirror in parts:
                 read(t)
                 for j, position in mirror:
                     out_values[position] = values[j]
+            for raw, kept, indices in texts:
+                for j in indices:
+                    kept[j] = raw[j]  # bytes, held by ``kept``
 
         return read_typed
 
