@@ -540,3 +540,52 @@ def test_ssp_option_call_timeout_ends_a_stuck_run_with_its_results(request, tmp_
     metrics = _metrics(out)
     assert metrics["stop_reason"] == "fmu_timeout"
     assert read_mat(out / "results.mat")["time"][-1] == pytest.approx(0.5)
+
+
+def test_a_requested_end_survives_a_process_pool():
+    import pickle
+
+    from pendulum3d.cosim.fmi import FmuTerminated
+
+    ended = pickle.loads(pickle.dumps(FmuTerminated("counter", "3.0", 1.0)))
+    assert (ended.instance, ended.version, ended.time) == ("counter", "3.0", 1.0)
+    assert str(ended) == (
+        "counter asked to end the simulation at t = 1 s (fmi3DoStep set terminateSimulation)"
+    )
+
+
+def test_output_interval_option_is_refused_for_a_scenario_file(c_fmus, tmp_path, capsys):
+    path = _scenario(tmp_path, {"d": (c_fmus["CDecay"], None)}, stop_time=1.0, step=0.1)
+    assert main(["run", str(path), "--output-interval", "0.2"]) == 2
+    assert "--output-interval: only for an SSP file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_a_sampled_instances_string_is_the_one_it_published(c_fmus, tmp_path, algorithm):
+    """The counter, sampled every 2 s, publishes its label ("count <n>") of the step
+    before at each due step: recorded and passed on is that String, not the counter's
+    buffer after its next step (the String is copied out of the FMU when read)."""
+    document = {
+        "name": "sampled",
+        "stop_time": 4.0,
+        "step": 1.0,
+        "algorithm": algorithm,
+        "system": {
+            "loop": "none",
+            "instances": {
+                "counter": {"fmu": str(c_fmus["CCounter3"]), "period": 2.0,
+                            "start": {"limit": 0}},
+                "receiver": {"fmu": str(c_fmus["CTypes"])},
+            },
+            "connections": [{"source": "counter.label", "target": "receiver.u_string"}],
+        },
+    }  # fmt: skip
+    from pendulum3d.cosim.run import run_scenario
+
+    result = run_scenario(document, write=False)
+    assert list(result.columns["counter.label"]) == [
+        "count 0", "count 0", "count 1", "count 1", "count 2"
+    ]  # fmt: skip
+    assert list(result.columns["receiver.y_string"]) == [
+        "start", "count 0", "count 0", "count 1", "count 1"
+    ]  # fmt: skip

@@ -179,6 +179,7 @@ MODELS = {
             Var("y", 1, "Real", "output"),
             Var("limit", 2, "Integer", "parameter", 5),
             Var("step_height", 3, "Real", "parameter", 0.5),
+            Var("label", 4, "String", "output"),
         ),
         experiment=(0.0, 2.0, 0.2),
     ),
