@@ -8,7 +8,7 @@ by 1.5 deg each); a ball of 15 mm diameter (15 px radius).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from pendulum3d.camera.calibration import Calibration, calibrate
 from pendulum3d.camera.geometry import CameraGeometry
@@ -93,6 +93,26 @@ class CameraParameters:
         return ImageSensor(
             self.width, self.height, self.noise_grey, self.blur_px, self.roi_size, self.seed
         )
+
+
+def parameters_from_values(values: dict) -> CameraParameters:
+    """The camera's parameters from the FMU's variable values (all Reals; defaults for
+    those missing): ``seed``, ``width``, ``height``, ``roi_size`` rounded, ``translate``
+    true from 0.5 on.
+
+    Parameters
+    ----------
+    values : dict
+        Parameter name -> value, as Camera.fmu holds them (SI units).
+    """
+    names = {field.name for field in fields(CameraParameters)}
+    chosen = {name: value for name, value in values.items() if name in names}
+    for name in ("seed", "width", "height", "roi_size"):
+        if name in chosen:
+            chosen[name] = round(chosen[name])
+    if "translate" in chosen:
+        chosen["translate"] = chosen["translate"] >= 0.5
+    return CameraParameters(**chosen)
 
 
 def build_camera(

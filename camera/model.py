@@ -160,14 +160,20 @@ class CameraModel:
         v = round((v + self.noise_px * n_v) * SUBPIXEL) / SUBPIXEL
         return (u, v) if self.geometry.in_image(u, v) else None
 
-    def _measure_image(self, k: int, ball_X, ball_Y, ball_Z):
-        geometry, sensor = self.geometry, self.sensor
+    def _ball_on_sensor(self, k: int, ball_X, ball_Y, ball_Z):
+        """Centre and radius [px] of the ball, the noise offset of sample ``k``, the least
+        mass of a detection and the ball's half-extent on the image [px]."""
+        geometry = self.geometry
         u, v, depth = geometry.project(ball_X, ball_Y, ball_Z)
         radius = geometry.focal_px * self.ball_radius / depth
-        row = self._random(k)
+        row = self._random(k)  # loads the block first
         offset = self._offsets[row]
-        minimum_mass = _MIN_MASS_FRACTION * sensor.expected_mass(radius)
-        margin = radius + sensor.spread_px
+        minimum_mass = _MIN_MASS_FRACTION * self.sensor.expected_mass(radius)
+        return u, v, radius, offset, minimum_mass, radius + self.sensor.spread_px
+
+    def _measure_image(self, k: int, ball_X, ball_Y, ball_Z):
+        geometry, sensor = self.geometry, self.sensor
+        u, v, radius, offset, minimum_mass, margin = self._ball_on_sensor(k, ball_X, ball_Y, ball_Z)
         if not _inside(u, v, -margin, geometry.width, geometry.height):
             return None  # no pixel of the ball on the sensor: skip rendering an empty frame
         size = sensor.roi_size
@@ -184,11 +190,48 @@ class CameraModel:
             if mass >= minimum_mass and _inside(cu, cv, margin, size, size):
                 return self._found(x0 + cu, y0 + cv)
             centre_u, centre_v = x0 + cu, y0 + cv
+        _, detected = self._frame(u, v, radius, offset, minimum_mass, margin)
+        return None if detected is None else self._found(*detected)
+
+    def _frame(self, u, v, radius, offset, minimum_mass, margin):
+        """The whole frame of a ball at ``(u, v)`` and the ball found in it (or None)."""
+        geometry, sensor = self.geometry, self.sensor
         frame = sensor.render_frame(offset, discs=[(u, v, radius, BALL_LEVEL)])
         cu, cv, mass = sensor.centroid(frame)
         if mass >= minimum_mass and _inside(cu, cv, margin, geometry.width, geometry.height):
-            return self._found(cu, cv)
-        return None
+            return frame, (cu, cv)
+        return frame, None
+
+    def sample_frame(
+        self, k: int, ball_X: float, ball_Y: float, ball_Z: float
+    ) -> tuple[np.ndarray, tuple[float, float], tuple[float, float] | None]:
+        """The whole image of sample ``k`` as the sensor sees it, for showing (image mode).
+
+        The frame the model's regions of interest are cut from: the same ball, blur and
+        noise window (the noise is indexed by absolute pixel position), detected by the
+        same centroid over the whole frame.  The model's state is not changed.
+
+        Parameters
+        ----------
+        k : int
+            Sample index (taken at ``k * period``).
+        ball_X, ball_Y, ball_Z : float
+            Ball position in frame 0 at the sample's instant [m], (3.20).
+
+        Returns
+        -------
+        frame : numpy.ndarray, shape (height, width), uint8
+            A new array (grey levels).
+        true_centre : tuple of float
+            Projection ``(u, v)`` of the ball centre [px].
+        detected : tuple of float or None
+            Centroid ``(u, v)`` [px] found in the frame, None if the ball is not found.
+        """
+        if self.sensor is None:
+            raise ValueError("sample_frame needs the camera's ImageSensor (mode 'image')")
+        u, v, radius, offset, minimum_mass, margin = self._ball_on_sensor(k, ball_X, ball_Y, ball_Z)
+        frame, detected = self._frame(u, v, radius, offset, minimum_mass, margin)
+        return frame.copy(), (u, v), detected
 
     def _found(self, u: float, v: float) -> tuple[float, float]:
         self._last_u, self._last_v = u, v

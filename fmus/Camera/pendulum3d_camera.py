@@ -12,7 +12,7 @@ from dataclasses import fields
 
 from pythonfmu.enums import Fmi2Status
 
-from pendulum3d.camera.config import CameraParameters, build_camera
+from pendulum3d.camera.config import CameraParameters, build_camera, parameters_from_values
 from pendulum3d.camera.geometry import InverseMapping
 from pendulum3d.camera.model import MODES
 from pendulum3d.fmus.glue import ModelSlave, ParametersFrom, Variable
@@ -100,11 +100,8 @@ class Camera(ModelSlave):
 
     def exit_initialization_mode(self):
         values = {field.name: getattr(self, field.name) for field in fields(CameraParameters)}
-        for name in ("seed", "width", "height", "roi_size"):
-            values[name] = round(values[name])
-        values["translate"] = values["translate"] >= 0.5
         try:
-            self.model, calibration = build_camera(CameraParameters(**values), self._start_time)
+            self.model, calibration = build_camera(parameters_from_values(values), self._start_time)
         except ValueError as error:
             self.log(f"camera set-up failed: {error}", Fmi2Status.error)
             raise
