@@ -14,6 +14,7 @@ from pendulum3d.cosim.commands import (
     EXIT_BAD_INPUT,
     EXIT_BROKEN_PIPE,
     EXIT_INTERRUPTED,
+    animate,
     bench,
     build,
     calibrate,
@@ -21,6 +22,7 @@ from pendulum3d.cosim.commands import (
     compare,
     design,
     export,
+    report,
     run,
     sweep,
 )
@@ -28,6 +30,7 @@ from pendulum3d.cosim.commands import list as list_command
 
 #: The subcommands, in the order ``--help`` lists them.
 COMMANDS = (run, build, list_command, design, compare, sweep, calibrate, check, export, bench)
+COMMANDS += (animate, report)  # the views of a results folder
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -37,6 +37,12 @@ def add_parser(subparsers) -> None:
     parser.add_argument(
         "--jobs", type=int, metavar="N", help="parallel processes (default: the number of cores)"
     )
+    parser.add_argument(
+        "--animate",
+        action="store_true",
+        help="also write animation.mp4 (.gif without imageio-ffmpeg): the controllers side by "
+        "side on one clock",
+    )
     parser.set_defaults(main=main)
 
 
@@ -68,5 +74,14 @@ def main(args) -> int:
     for run in runs:
         if run.metrics["stop_message"]:
             print(f"  {run.controller}: {run.metrics['stop_message']}", file=sys.stderr)
+    if args.animate:
+        from pendulum3d.cosim.animate import animate_comparison
+        from pendulum3d.cosim.commands.animate import with_progress
+
+        animation = with_progress(
+            f"animating {out}",
+            lambda progress: animate_comparison(out, scenario, runs, progress=progress),
+        )
+        print(f"animation in {animation}")
     print(f"results in {out}/")
     return 0

@@ -55,6 +55,11 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--no-plot", action="store_true", help="do not draw the PNG plots")
     parser.add_argument(
+        "--animate",
+        action="store_true",
+        help="also write animation.mp4 (animation.gif without imageio-ffmpeg), as `cosim animate`",
+    )
+    parser.add_argument(
         "--progress",
         action="store_true",
         help="on a stderr that is not a terminal (a log, a pipe), print the progress as plain "
@@ -98,7 +103,12 @@ def main(args) -> int:
     def report(result) -> int:
         bar.close()
         _print_summary(result)
-        return exit_code(result)
+        code = exit_code(result)
+        if args.animate and code == 0 and result.out_dir is not None:
+            from pendulum3d.cosim.commands.animate import animate_results
+
+            animate_results(result.out_dir)
+        return code
 
     try:
         result = run_scenario(
