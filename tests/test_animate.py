@@ -30,7 +30,7 @@ def written_run(tmp_path_factory, name: str, **changes):
     document = yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
     plant = changes.pop("plant", {})
     document.update(changes)
-    document["plant"].update(plant)
+    document.setdefault("plant", {}).update(plant)
     out = tmp_path_factory.mktemp(name) / "results"
     run_scenario(document, out_dir=out)
     return out
@@ -241,3 +241,19 @@ def read_csv_columns(path) -> dict:
         rows = list(csv.reader(file))
     data = np.array(rows[1:], dtype=float)
     return {name: data[:, j] for j, name in enumerate(rows[0])}
+
+
+@pytest.mark.parametrize("name", sorted(path.stem for path in SCENARIOS.glob("*.yaml")))
+def test_every_shipped_scenario_animates(name, tmp_path_factory):
+    """The first 0.2 s of each shipped scenario (the tilted table and camera, the filter
+    system, friction): the ball where it projects, the camera's frame in its panel."""
+    folder = written_run(tmp_path_factory, name, stop_time=0.2)
+    scene = Scene([read_recording(folder, fps=10)])
+    last = len(scene.times) - 1
+    assert scene.times[-1] == pytest.approx(0.2)
+    picture = scene.render(last)
+    row, column = _ball_pixel(scene, last)
+    assert np.abs(picture[row, column, :3] - np.array(to_rgb(BALL_COLOUR)) * 255).max() <= 2
+    assert scene.camera is not None
+    _, true, detected = scene.camera_frame(last)
+    assert detected is not None and np.hypot(*np.subtract(detected, true)) < 0.5  # px
