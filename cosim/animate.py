@@ -43,6 +43,7 @@ __all__ = [
     "default_output",
     "frame_times",
     "read_recording",
+    "recording_of_blocks",
     "recording_of_columns",
     "write_animation",
 ]
@@ -408,16 +409,14 @@ class Scene:
 
     def _rig(self, axes, recording: Recording, label: str) -> dict:
         """Table, reference path (static); cart, rod, ball, trace (moving) of one run."""
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
         trace = recording.trace
-        reach = max(
-            0.08,
-            *(float(np.nanmax(np.abs(trace[name]))) for name in ("plant.x", "plant.y")),
-            *(float(np.nanmax(np.abs(trace[name]))) for name in ("reference.r_x",
-                                                               "reference.r_y")),
-        )  # fmt: skip
+        # the cart, the reference and the ball (a fall) stay inside the box
+        shown = ("plant.x", "plant.y", "reference.r_x", "reference.r_y", *BALL_INPUTS[:2])
+        reach = max(0.08, *(float(np.nanmax(np.abs(trace[name]))) for name in shown))
         e = 1.25 * reach + CART_HALF_SIDE
         corners = recording.pivot(np.array([-e, e, e, -e, -e]), np.array([-e, -e, e, e, -e]))
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
         axes.add_collection3d(
             Poly3DCollection([corners.T[:4]], facecolor="#c8c8c8", edgecolor="#808080",
