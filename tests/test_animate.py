@@ -257,3 +257,46 @@ def test_every_shipped_scenario_animates(name, tmp_path_factory):
     assert scene.camera is not None
     _, true, detected = scene.camera_frame(last)
     assert detected is not None and np.hypot(*np.subtract(detected, true)) < 0.5  # px
+
+
+def test_reading_block_by_block_gives_what_whole_columns_give(circle_run):
+    """The rows are read 7 at a time: the values at instants between recorded rows are
+    the linear interpolation of the whole columns, across the blocks' borders too."""
+    from pendulum3d.cosim.animate import COLUMNS, frame_times, recording_of_blocks
+    from pendulum3d.cosim.results import mat_blocks
+
+    scenario = load_scenario(circle_run / "scenario.yaml")
+    mat = circle_run / "results.mat"
+    times = frame_times(0.0, 2.0, 7.0, 1.0)  # 1/7 s apart: between the 10 ms rows
+    names = list(COLUMNS)
+    blocks = recording_of_blocks(scenario, mat_blocks(mat, names, 7), times, camera=False)
+    rows = read_mat(mat, names)
+    for name in names:
+        np.testing.assert_array_equal(
+            blocks.at_frames[name], np.interp(times, rows["time"], rows[name])
+        )
+        np.testing.assert_array_equal(blocks.trace[name], rows[name])  # 201 rows: all kept
+
+
+def test_the_gif_writer_writes_each_frame_as_it_comes(tmp_path):
+    from PIL import Image
+
+    from pendulum3d.cosim.animate import GifWriter
+
+    writer = GifWriter(tmp_path / "a.gif", (64, 48), fps=20.0)
+    sizes = []
+    for n in range(5):
+        frame = np.zeros((48, 64, 4), np.uint8)
+        frame[:, :, 0] = 50 * n  # red rises frame by frame
+        frame[10:20, 10 * n : 10 * n + 10, 1] = 255
+        writer.write(frame)
+        sizes.append(writer.file.tell())
+    writer.close()
+    assert all(b > a for a, b in zip(sizes, sizes[1:], strict=False))  # nothing held back
+    with Image.open(tmp_path / "a.gif") as gif:
+        assert gif.n_frames == 5
+        for n in range(5):
+            gif.seek(n)
+            pixel = gif.convert("RGB").getpixel((10 * n + 5, 15))
+            assert gif.info["duration"] == 50
+            assert abs(pixel[0] - 50 * n) <= 8 and pixel[1] >= 247
