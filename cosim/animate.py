@@ -495,13 +495,13 @@ class Scene:
         # above the image, which is pasted over the panel's box
         axes.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=7, ncol=2,
                     frameon=False, borderaxespad=0.1)  # fmt: skip
-        caption = axes.text(0.01, 1.02, "", transform=axes.transAxes, fontsize=9)
+        axes.text(0.0, 1.02, "the camera's last frame", transform=axes.transAxes, fontsize=9)
         self.canvas.draw()  # places the panel
         return {
             "box": self.panel_box(),
             **{
                 name: self._moving(artist)
-                for name, artist in (("true", true), ("detected", detected), ("caption", caption))
+                for name, artist in (("true", true), ("detected", detected))
             },
         }
 
@@ -539,9 +539,9 @@ class Scene:
             if recording.fall_time is not None and t >= recording.fall_time - TOLERANCE:
                 who = f"{label} " if len(self.recordings) > 1 else ""
                 text += f" · {who}fell at {recording.fall_time:.3f} s"
-        self.text.set_text(text)
         if self.camera is not None:
-            self._update_camera(first, i)
+            text += self._update_camera(first, i)
+        self.text.set_text(text)  # one text: its layout costs more than its glyphs
 
     def camera_frame(self, i: int):
         """The camera model's frame of frame ``i``: ``(image, true_centre, detected)``
@@ -550,19 +550,18 @@ class Scene:
         inputs = [recording.at_samples[name][i] for name in BALL_INPUTS]
         return recording.camera.sample_frame(int(recording.samples[i]), *inputs)
 
-    def _update_camera(self, recording: Recording, i: int) -> None:
+    def _update_camera(self, recording: Recording, i: int) -> str:
+        """Set the camera panel to frame ``i``; returns its part of the text."""
         image, true, detected = self.camera_frame(i)
         panel = self.camera
         self._image = image
         panel["true"].set_data([true[0]], [true[1]])
-        k = int(recording.samples[i])
-        caption = f"camera frame {k}"
+        caption = f" · camera frame {int(recording.samples[i])}"
         if detected is None:
             panel["detected"].set_data([], [])
-            caption += ": ball not found"
-        else:
-            panel["detected"].set_data([detected[0]], [detected[1]])
-        panel["caption"].set_text(caption)
+            return caption + ": ball not found"
+        panel["detected"].set_data([detected[0]], [detected[1]])
+        return caption
 
     def render(self, i: int) -> np.ndarray:
         """The picture of frame ``i``.
@@ -580,8 +579,8 @@ class Scene:
 
             row0, row1, column0, column1 = self.camera["box"]
             scaled = cv2.resize(self._image, (column1 - column0, row1 - row0),
-                                interpolation=cv2.INTER_AREA)  # fmt: skip
-            picture[row0:row1, column0:column1, :3] = scaled[:, :, None]
+                                interpolation=cv2.INTER_LINEAR)  # fmt: skip
+            picture[row0:row1, column0:column1] = cv2.cvtColor(scaled, cv2.COLOR_GRAY2RGBA)
         for artist in self.moving:
             if artist.axes is not None:
                 artist.axes.draw_artist(artist)

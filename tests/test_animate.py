@@ -110,7 +110,7 @@ def test_the_camera_panel_is_the_camera_models_frame(circle_run):
     frame, true, detected = model.sample_frame(k, *(rows[f"plant.ball_{c}"][at] for c in "XYZ"))
     row0, row1, column0, column1 = scene.panel_box()
     panel = picture[row0:row1, column0:column1, :3]
-    expected = cv2.resize(frame, (column1 - column0, row1 - row0), interpolation=cv2.INTER_AREA)
+    expected = cv2.resize(frame, (column1 - column0, row1 - row0), interpolation=cv2.INTER_LINEAR)
     grey = (panel[:, :, 0] == panel[:, :, 1]) & (panel[:, :, 1] == panel[:, :, 2])
     assert grey.mean() > 0.995  # all but the two coloured marks on the ball
     assert (panel[grey][:, 0] == expected[grey]).all()
