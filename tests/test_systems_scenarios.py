@@ -45,20 +45,41 @@ def _regulation(**changes) -> dict:
     return document
 
 
+#: The plant's true angles to the controller instead of the camera's: no pixel quantiser in
+#: the loop, so two implementations of one law whose arithmetic differs in its last bits
+#: stay within those bits (through the camera, a last-bit change may move one frame's
+#: detection by a subpixel step, and the trajectories part from there).
+TRUE_ANGLES = {
+    "connections": [
+        {"source": "plant.psi", "target": "controller.psi"},
+        {"source": "plant.vartheta", "target": "controller.vartheta"},
+    ]
+}
+
+
 @needs_cc
 def test_c_controller_balances_the_pendulum_like_the_python_one(c_fmus, fmu_dir):
-    """CStateFeedback.fmu (C, reads K and L as parameters) in regulation.yaml's loop: the
-    same trajectories as StateFeedback.fmu to 1e-9 over the 20 s."""
-    python = run_scenario(_regulation(), write=False)
-    document = _regulation()
-    document["controller"] = {"name": "state_feedback", "fmu": str(c_fmus["CStateFeedback"])}
-    c = run_scenario(document, write=False)
-    assert python.stop is None and c.stop is None
+    """CStateFeedback.fmu (C, reads K and L as parameters) in regulation.yaml's loop: with
+    the true angles the same trajectories as StateFeedback.fmu to 1e-9 over the 20 s; with
+    the camera, balanced as well."""
+    runs = {}
+    for system in (TRUE_ANGLES, None):
+        for controller in ("python", "c"):
+            document = _regulation() if system is None else _regulation(system=system)
+            if controller == "c":
+                document["controller"] = {
+                    "name": "state_feedback",
+                    "fmu": str(c_fmus["CStateFeedback"]),
+                }
+            runs[system is None, controller] = run_scenario(document, write=False)
+    python, c = runs[False, "python"], runs[False, "c"]
     assert c.fmus["controller"] == "CStateFeedback (CStateFeedback.fmu)"
     assert python.fmus["controller"] == "StateFeedback (StateFeedback.fmu)"
     for column in (*PLANT, "controller.V_x", "controller.V_y"):
         np.testing.assert_allclose(c.columns[column], python.columns[column], rtol=0, atol=1e-9)
-    assert max(abs(python.columns["plant.psi"][-100:])) < math.radians(0.1)  # balanced
+    for run in runs.values():
+        assert run.stop is None
+        assert max(abs(run.columns["plant.psi"][-100:])) < math.radians(0.1)  # balanced
 
 
 def test_filtered_camera_runs_the_low_pass_between_camera_and_controller(fmu_dir):
