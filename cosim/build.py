@@ -1,16 +1,22 @@
 """Build every FMU of the package with pythonfmu, skipping those whose sources are unchanged.
 
-Each FMU bundles its shell (``fmus/<ModelIdentifier>/<shell>.py``, a unique top-level
-module), the model packages it imports and the glue, namespaced as
-``pendulum3d.<package>`` and ``pendulum3d.fmus.glue`` in ``resources/`` so that they
-cannot collide with another vendor's pythonfmu FMU in the same interpreter, and, for
-controllers, ``parameters.json`` with the gains designed from the thesis's weights.  A
-SHA-256 digest of all of that is stored inside the FMU (``resources/build-digest.txt``);
-an FMU whose digest matches the sources is not rebuilt.
+Each FMU bundles its shell (``fmus/<ModelIdentifier>/<shell>.py``), the model packages it
+imports and the glue, and, for controllers, ``parameters.json`` with the gains designed
+from the thesis's weights.  A SHA-256 digest of all of that is stored inside the FMU
+(``resources/build-digest.txt``); an FMU whose digest matches the sources is not rebuilt.
 
-After pythonfmu has written the archive, the Linux binary is linked to libpython
-(:mod:`pendulum3d.cosim.native`) and ``documentation/`` is added
-(:mod:`pendulum3d.cosim.fmudoc`).
+The bundled modules live in a package of their own, named after the digest
+(``resources/pendulum3d_<digest>/``: ``fmus/glue.py``, ``plant/...``), their imports of
+``pendulum3d.`` renamed to it; the shell is the top-level module ``<shell>_<digest>``
+(pythonfmu's binary, the fallback, finds the slave class only in a top-level module).
+All Python FMUs of a process share one interpreter and one set of module names: so each
+FMU runs the code it carries, beside another build of the same FMU, beside the host's own
+``pendulum3d`` and beside another vendor's FMU.
+
+After pythonfmu has written the archive, its Linux binary is replaced by the package's own
+(:func:`pendulum3d.cosim.native.slave_binary`; without a C compiler pythonfmu's, linked to
+libpython) and ``documentation/`` is added (:mod:`pendulum3d.cosim.fmudoc`).  The Windows
+binary stays pythonfmu's.
 
 Built FMUs go to ``$COSIM_FMU_DIR`` if set, else to ``fmus/`` of the working folder
 (in a source checkout, beside the FMUs' sources); never into the installed package.
@@ -21,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -40,8 +47,12 @@ from pendulum3d.fmus.glue import PARAMETERS_FILE
 #: The installed ``pendulum3d`` folder (holding plant/, camera/, controllers/, fmus/ ...).
 PACKAGE_ROOT = FMUS_ROOT.parent
 DIGEST_FILE = "build-digest.txt"
-#: Namespace of the bundled modules inside every FMU's resources.
-NAMESPACE = "pendulum3d"
+#: pythonfmu's name of the module that holds the slave class, in ``resources/``.
+SLAVE_MODULE_FILE = "slavemodule.txt"
+#: Characters of the digest in the name of an FMU's package of bundled modules.
+PACKAGE_DIGITS = 16
+#: The start of an import of the package (``from pendulum3d.plant import``).
+_IMPORT = re.compile(r"^(\s*(?:from|import)\s+)pendulum3d(?=[.\s])", re.MULTILINE)
 
 
 def default_fmu_dir() -> Path:
@@ -68,14 +79,29 @@ def _package_files(package: str) -> list[Path]:
 
 
 def _bundled(source: FmuSource) -> list[tuple[Path, Path]]:
-    """(file, path inside ``resources/``) of everything bundled besides the shell."""
-    files = [(FMUS_ROOT / name, Path(NAMESPACE, "fmus", name)) for name in GLUE_FILES]
+    """(file, path inside the FMU's package) of everything bundled besides the shell."""
+    files = [(FMUS_ROOT / name, Path("fmus", name)) for name in GLUE_FILES]
     for package in source.packages:
         files += [
-            (path, Path(NAMESPACE, package, path.relative_to(PACKAGE_ROOT / package)))
+            (path, Path(package, path.relative_to(PACKAGE_ROOT / package)))
             for path in _package_files(package)
         ]
     return files
+
+
+def package_name(digest: str) -> str:
+    """The package that holds an FMU's bundled modules in its ``resources/``."""
+    return f"pendulum3d_{digest[:PACKAGE_DIGITS]}"
+
+
+def shell_module(shell: str, digest: str) -> str:
+    """The name of an FMU's shell module in its ``resources/`` (``pendulum3d_plant_<digest>``)."""
+    return f"{Path(shell).stem}_{digest[:PACKAGE_DIGITS]}"
+
+
+def renamed(text: str, package: str) -> str:
+    """``text`` (a bundled module) with its imports of ``pendulum3d.`` made ``package``'s."""
+    return _IMPORT.sub(rf"\g<1>{package}", text)
 
 
 def source_digest(source: FmuSource) -> str:
@@ -94,11 +120,12 @@ def source_digest(source: FmuSource) -> str:
     files += [
         (path, Path(path.name)) for path in fmudoc.documentation_sources(source.model_identifier)
     ]
-    # the post-processing is part of every FMU
+    # the post-processing and the binary are part of every FMU
     files += [
         (Path(module.__file__), Path(module.__name__))
         for module in (sys.modules[__name__], native, fmudoc)
     ]
+    files.append((native.SLAVE_SOURCE, Path(native.SLAVE_SOURCE.name)))
     versions = tuple((file_version(path), name.as_posix()) for path, name in files)
     return _digest(header, versions)
 
@@ -128,12 +155,20 @@ def _built_digest(version: FileVersion) -> str:
 
 
 def _stage(source: FmuSource, staging: Path, baked: dict[str, float], digest: str) -> list[Path]:
-    """Copy what the FMU bundles into ``staging``; return pythonfmu's project files."""
+    """Copy what the FMU bundles into ``staging`` (its imports renamed); return pythonfmu's
+    project files."""
+    package = staging / package_name(digest)
     for path, inside in _bundled(source):
-        target = staging / inside
+        target = package / inside
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(path, target)
-    project_files = [staging / NAMESPACE]
+        if path.suffix == ".py":
+            target.write_text(renamed(path.read_text(), package.name))
+        else:
+            shutil.copy2(path, target)
+    (package / "__init__.py").write_text(
+        f'"""The modules of one build of a pendulum3d FMU (digest {digest})."""\n'
+    )
+    project_files = [package]
     (staging / DIGEST_FILE).write_text(digest + "\n")
     project_files.append(staging / DIGEST_FILE)
     if baked:
@@ -183,24 +218,41 @@ def build_source(source: FmuSource, out_dir: Path | str | None, force: bool) -> 
         finally:
             sys.path[:] = saved_path
         finished = Path(temp) / "finished.fmu"
-        _post_process(source.model_identifier, Path(built), finished, Path(temp))
+        _post_process(source, Path(built), finished, Path(temp), digest)
         os.replace(finished, target)  # atomic: never a half-written FMU in out_dir
     return target, True
 
 
-def _post_process(model_identifier: str, built: Path, target: Path, temp: Path) -> None:
-    """Copy ``built`` to ``target`` with the linked binary and the documentation added."""
+def _post_process(source: FmuSource, built: Path, target: Path, temp: Path, digest: str) -> None:
+    """Copy ``built`` to ``target`` with our binary (or pythonfmu's linked to libpython),
+    the shell renamed (:func:`shell_module`), and the documentation."""
+    model_identifier = source.model_identifier
     binary_name = native.LINUX_BINARY.format(model_identifier=model_identifier)
+    shell_name, package = source.shell_path.name, package_name(digest)
+    module = shell_module(shell_name, digest)
     with zipfile.ZipFile(built) as source:
+        own = native.slave_binary()
         binary = temp / Path(binary_name).name
-        binary.write_bytes(source.read(binary_name))
-        companions = native.link_libpython(binary)
+        if own is None:
+            binary.write_bytes(source.read(binary_name))
+            companions = native.link_libpython(binary)
+        else:
+            binary.write_bytes(own)
+            companions = {}
         description = source.read("modelDescription.xml")
+        replaced = {
+            binary_name: binary.read_bytes(),
+            f"resources/{SLAVE_MODULE_FILE}": module.encode(),
+        }
         with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as archive:
             for entry in source.infolist():
                 if entry.filename.startswith("documentation/"):
                     continue
-                data = binary.read_bytes() if entry.filename == binary_name else source.read(entry)
+                if entry.filename == f"resources/{shell_name}":
+                    text = renamed(source.read(entry).decode(), package)
+                    archive.writestr(f"resources/{module}.py", text)
+                    continue
+                data = replaced.get(entry.filename) or source.read(entry)
                 archive.writestr(entry, data, zipfile.ZIP_DEFLATED)
             for name, data in companions.items():
                 archive.writestr(str(Path(binary_name).parent / name), data)

@@ -69,20 +69,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def console_main() -> None:
-    """The ``cosim`` console script and ``python -m pendulum3d.cosim``: :func:`main`, then exit.
-
-    The process ends through :func:`pendulum3d.cosim.fmi.exit_skipping_teardown` (pythonfmu's
-    exit-time use-after-free would otherwise make the exit code random).
-    """
-    from pendulum3d.cosim.fmi import exit_skipping_teardown
-
+    """The ``cosim`` console script and ``python -m pendulum3d.cosim``: :func:`main`, then exit."""
     try:
         code = main()
         sys.stdout.flush()
     except BrokenPipeError:  # the reader went away (`cosim ... | head`): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         code = EXIT_BROKEN_PIPE
-    exit_skipping_teardown(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":

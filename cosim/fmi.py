@@ -14,31 +14,19 @@ from __future__ import annotations
 import atexit
 import ctypes
 import itertools
-import os
 import shutil
-import sys
 import tempfile
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NoReturn
 
 import fmpy
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi3 import FMU3Slave
 from fmpy.model_description import ModelDescription
 
-# Our FMUs put their resources/ at the front of sys.path, with the model packages under the
-# namespace package pendulum3d: a model package not yet imported here would then be found
-# in an FMU's extraction folder, which is deleted when the FMU is freed.  The host's own
-# packages are imported first (their __init__ modules only), so every later import of a
-# model module comes from the host's copy.
-import pendulum3d.camera  # noqa: E402, F401
-import pendulum3d.controllers  # noqa: E402, F401
-import pendulum3d.fmus  # noqa: E402, F401
-import pendulum3d.plant  # noqa: E402, F401
-from pendulum3d.cosim.fmu_archive import FileVersion, file_version  # noqa: E402
+from pendulum3d.cosim.fmu_archive import FileVersion, file_version
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 FMI2_WARNING = 1
@@ -206,7 +194,7 @@ class Extractions:
     binary, as with a fresh extraction.  A folder given back holds what a fresh extraction
     would as long as the FMU leaves its own resources unchanged (ours and the C FMUs of the
     tests only read them).  The folders are removed when the archive changes and at the end
-    of the process (:meth:`clear`, also called by :func:`exit_skipping_teardown`).
+    of the process (:meth:`clear`, at exit).
     """
 
     def __init__(self) -> None:
@@ -671,22 +659,6 @@ def check_supported(description: ModelDescription, path: Path) -> None:
                 f"{path.name}: {variable.causality} {variable.name!r} of type "
                 f"{variable.type} (supported: {', '.join(sorted(set(KINDS)))}"
             )
-
-
-def exit_skipping_teardown(code: int) -> NoReturn:
-    """End the process with ``code`` once its output is flushed, without the exit teardown.
-
-    pythonfmu's binary (0.7) has an exit-time use-after-free: its destructor
-    ``finalizePythonInterpreter``, run by ``_dl_fini``, reads a ``PyState`` that a static
-    destructor has already deleted (valgrind, docs/interop.md).  A process that loaded
-    FMUs then aborts in about one exit in four ("corrupted double-linked list", exit code
-    134) after all its work is done.  Every process of this package that may have loaded
-    an FMU ends through here, so its exit code says what it did, not how the heap fared.
-    """
-    EXTRACTIONS.clear()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
 
 
 def reference_array(references: list[int]) -> ctypes.Array:

@@ -1,10 +1,13 @@
-"""Make a pythonfmu binary load in hosts that are not Python processes.
+"""The Linux binary of the package's Python FMUs: our own, or pythonfmu's made loadable.
 
-pythonfmu leaves the Python symbols of its Linux binary unresolved (upstream PythonFMU
-https://github.com/NTNU-IHB/PythonFMU/issues/192 and /202), so a C host that is not
-itself a Python process cannot load it.  :func:`link_libpython` records the build
-interpreter's libpython as NEEDED (with the ``patchelf`` executable of the PyPI wheel)
-and adds a tiny companion library that puts libpython into the global symbol scope.
+:func:`slave_binary` compiles ``csrc/fmi2_python_slave.c``, the package's FMI 2.0
+co-simulation binary for pythonfmu slaves, with the system C compiler against the build
+interpreter's libpython (NEEDED by its soname, found through RUNPATH).  Without a compiler,
+Python headers or a shared libpython, the build falls back to pythonfmu's prebuilt binary
+(one warning line): pythonfmu leaves its Python symbols unresolved (upstream PythonFMU
+https://github.com/NTNU-IHB/PythonFMU/issues/192 and /202), so :func:`link_libpython`
+records libpython as NEEDED (with the ``patchelf`` executable of the PyPI wheel) and adds a
+tiny companion library that puts libpython into the global symbol scope.
 """
 
 from __future__ import annotations
@@ -14,11 +17,16 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 #: The Linux binary inside an FMU, relative to the archive root.
 LINUX_BINARY = "binaries/linux64/{model_identifier}.so"
-#: Companion library of every Linux FMU binary, beside it in ``binaries/linux64/``.
+#: The source of the package's own binary (package data).
+SLAVE_SOURCE = Path(__file__).resolve().parent / "csrc" / "fmi2_python_slave.c"
+#: Companion library of pythonfmu's Linux binary (the fallback), beside it in
+#: ``binaries/linux64/``.
 PYGLOBAL_LIBRARY = "libpendulum3d_pyglobal.so"
 #: Its source: at load, re-open the (already loaded) libpython with RTLD_GLOBAL.  Python's
 #: extension modules (math, NumPy, ...) do not link libpython; they find its symbols only
@@ -62,13 +70,50 @@ def c_compiler() -> str | None:
     return shutil.which(os.environ.get("CC", "cc"))
 
 
+@lru_cache(maxsize=1)
+def slave_binary() -> bytes | None:
+    """The package's own FMU binary, compiled once per process; None (with one warning
+    line on stderr) where it cannot be built, and the build uses pythonfmu's binary."""
+    linked, compiler = libpython(), c_compiler()
+    include = Path(sysconfig.get_paths()["include"])
+    if linked is None or compiler is None or not (include / "Python.h").is_file():
+        missing = (
+            f"{sys.executable} has no shared libpython: the FMUs carry pythonfmu's binary, "
+            "which loads only in Python hosts" if linked is None
+            else "no C compiler: the FMUs carry pythonfmu's binary (hosts that load them with "
+            f"RTLD_LOCAL need LD_PRELOAD={linked[1]}/{linked[0]})" if compiler is None
+            else f"no Python.h in {include}: the FMUs carry pythonfmu's binary"
+        )  # fmt: skip
+        print(f"warning: {missing}", file=sys.stderr)
+        return None
+    soname, folder = linked
+    with tempfile.TemporaryDirectory(prefix="fmi2-python-slave-") as temp:
+        library = Path(temp) / "slave.so"
+        done = subprocess.run(
+            [compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", f"-I{include}"]
+            + [f'-DLIBPYTHON_SONAME="{soname}"', "-o", str(library), str(SLAVE_SOURCE)]
+            + [f"-L{folder}", f"-l:{soname}", f"-Wl,--enable-new-dtags,-rpath,{folder}", "-ldl"],
+            capture_output=True,
+            text=True,
+        )
+        if done.returncode != 0:
+            first = (done.stderr.strip().splitlines() or ["(no message)"])[0]
+            print(
+                f"warning: {compiler} failed ({first}): the FMUs carry pythonfmu's binary",
+                file=sys.stderr,
+            )
+            return None
+        return library.read_bytes()
+
+
 def link_libpython(binary: Path) -> dict[str, bytes]:
-    """Make the Linux FMU binary load in hosts that are not Python processes.
+    """Make pythonfmu's Linux binary (the fallback) load in hosts that are not Python processes.
 
     Records libpython as NEEDED and, as RUNPATH, the binary's own folder and libpython's
     folder (RUNPATH, not RPATH, so ``LD_LIBRARY_PATH`` still overrides it on another
     machine); with a C compiler also :data:`PYGLOBAL_LIBRARY` as NEEDED. Without a shared
-    libpython the binary is left as it is, with a warning.
+    libpython the binary is left as it is.  :func:`slave_binary` has said why the build
+    falls back; this adds no line of its own.
 
     Returns
     -------
@@ -77,23 +122,12 @@ def link_libpython(binary: Path) -> dict[str, bytes]:
     """
     linked = libpython()
     if linked is None:
-        print(
-            f"warning: {sys.executable} has no shared libpython; {binary.name} will load "
-            "only in Python hosts",
-            file=sys.stderr,
-        )
         return {}
     soname, folder = linked
     needed = ["--add-needed", soname]
     extra = {}
     compiler = c_compiler()
-    if compiler is None:
-        print(
-            "warning: no C compiler: hosts that load FMUs with RTLD_LOCAL will need "
-            f"LD_PRELOAD={folder}/{soname}",
-            file=sys.stderr,
-        )
-    else:
+    if compiler is not None:
         source = binary.parent / "pyglobal.c"
         library = binary.parent / PYGLOBAL_LIBRARY
         source.write_text(PYGLOBAL_SOURCE)

@@ -16,8 +16,6 @@ import sys
 import threading
 import time as wall_clock
 
-from pendulum3d.cosim.fmi import exit_skipping_teardown
-
 #: After a first Ctrl-C, how long the loop may take to reach its next safe point before
 #: the run says which FMU call it is waiting for [s].
 INTERRUPT_NOTICE_S = 2.0
@@ -61,7 +59,7 @@ class Watchdog:
       :data:`INTERRUPT_NOTICE_S` later, one line on stderr says which (:class:`CallRecord`);
     * a second Ctrl-C, or one call lasting ``call_timeout``, ends the run from here:
       ``abort`` locks the recorder and returns the run so far, ``on_abort`` writes it and
-      gives the exit code, and the process ends (:func:`exit_skipping_teardown`).
+      gives the exit code, and the process ends at once (:func:`_exit_now`).
 
     The thread holds no lock the loop waits for and wakes only on a signal or, with a
     ``call_timeout``, a few times per second.  It can act while the loop is in a native FMU
@@ -157,7 +155,23 @@ class Watchdog:
                 _say(f"cosim: {message}; ending the process")
         except BaseException as error:  # noqa: BLE001 - the process ends either way
             _say(f"cosim: {message}; writing the results failed: {error}")
-        exit_skipping_teardown(code)
+        _exit_now(code)
+
+
+def _exit_now(code: int) -> None:
+    """End the process from the watchdog thread, without its normal teardown.
+
+    The one exit of the package that does not return normally: the main thread is inside
+    an FMU call that does not return, so it cannot be joined, nor can the FMU be terminated
+    or freed; an interpreter teardown would wait for it forever.  The results are written
+    by then; only the standard streams are flushed.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def _say(line: str) -> None:

@@ -189,27 +189,42 @@ def on_nanosecond_grid(time: float) -> float:
     return int(time * 1e9 + 0.5) * 1e-9
 
 
-def _guarded(do_step):
-    """Wrap a slave's ``do_step`` so that no Python exception reaches pythonfmu's binary.
+def _on_grid(do_step):
+    """Wrap a slave's ``do_step`` so that it sees the communication point and step size on
+    the nanosecond grid (:func:`on_nanosecond_grid`); exceptions pass through.
 
-    pythonfmu 0.7 maps what ``do_step`` returns to fmi2OK (true) or fmi2Discard (false)
-    and nothing else; an exception that escapes becomes fmi2Fatal only after the binary has
-    released the slave's Python objects, which crashes the importing process at a later
-    call or garbage collection.  fmi2Error, which FMI 2.0 (2.1.3) gives for a step that
-    failed (fmi2Discard says a step may be retried), is out of a Python slave's reach.  So
-    the wrapper logs the exception with status fmi2Error, returns false (fmi2Discard), and
-    refuses every later step of the instance the same way: an importer that retries, as
-    fmi2Discard allows, gets no result computed from a broken state.  It also puts the
-    communication point and step size on the nanosecond grid (:func:`on_nanosecond_grid`).
+    The package's own FMU binary (``cosim/csrc``) steps the slave with this, as
+    ``fmi2_do_step``: it reports an exception as fmi2Error (FMI 2.0, 2.1.3) and refuses the
+    later steps itself.
+    """
+
+    def do_step_on_grid(self, current_time: float, step_size: float) -> bool:
+        # on_nanosecond_grid inlined: a call would double its cost at every step of every FMU
+        return do_step(
+            self, int(current_time * 1e9 + 0.5) * 1e-9, int(step_size * 1e9 + 0.5) * 1e-9
+        )
+
+    do_step_on_grid.__wrapped__ = do_step
+    return do_step_on_grid
+
+
+def _guarded(do_step):
+    """Wrap ``do_step`` (on the grid) so that no Python exception reaches pythonfmu's binary.
+
+    pythonfmu 0.7's binary (the build's fallback without a C compiler) maps what
+    ``do_step`` returns to fmi2OK (true) or fmi2Discard (false) and nothing else; an
+    exception that escapes becomes fmi2Fatal only after the binary has released the slave's
+    Python objects, which crashes the importing process at a later call or garbage
+    collection.  So the wrapper logs the exception with status fmi2Error, returns false
+    (fmi2Discard), and refuses every later step of the instance the same way: an importer
+    that retries, as fmi2Discard allows, gets no result computed from a broken state.
     """
 
     def guarded_do_step(self, current_time: float, step_size: float) -> bool:
-        # on_nanosecond_grid inlined: a call would double its cost at every step of every FMU
-        current_time = int(current_time * 1e9 + 0.5) * 1e-9
-        step_size = int(step_size * 1e9 + 0.5) * 1e-9
         try:
             return do_step(self, current_time, step_size)
         except Exception as error:  # noqa: BLE001 - every failure becomes an FMI error
+            current_time = on_nanosecond_grid(current_time)
             self.log(
                 f"doStep at t = {current_time:.6g} s failed: {type(error).__name__}: {error}",
                 Fmi2Status.error,
@@ -247,7 +262,8 @@ class ModelSlave(Fmi2Slave):
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if "do_step" in cls.__dict__:
-            cls.do_step = _guarded(cls.__dict__["do_step"])
+            cls.fmi2_do_step = _on_grid(cls.__dict__["do_step"])
+            cls.do_step = _guarded(cls.fmi2_do_step)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
 from pendulum3d.cosim.build import build_source, default_fmu_dir
-from pendulum3d.cosim.fmi import exit_skipping_teardown
 from pendulum3d.fmus.catalogue import FmuSource
 
 TESTS = Path(__file__).resolve().parent
@@ -32,9 +30,6 @@ def test_fmus(tmp_path_factory) -> dict[str, Path]:
     return {spec.model_identifier: build_source(spec, out, force=True)[0] for spec in specs}
 
 
-_EXIT_STATUS = [0]
-
-
 def pytest_terminal_summary(terminalreporter, config):
     """The order's seed also under ``-q`` (CI), where pytest-randomly's header is not shown."""
     if config.pluginmanager.hasplugin("randomly"):
@@ -43,20 +38,3 @@ def pytest_terminal_summary(terminalreporter, config):
             f"test order shuffled by pytest-randomly, seed {seed} "
             f"(replay: python -m pytest -p randomly --randomly-seed={seed})"
         )
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT_STATUS[0] = int(exitstatus)
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    """End the test process without pythonfmu's exit-time teardown (cosim.fmi), after
-    every report is written, so that pytest's exit code is the tests' verdict.
-
-    Not under mutmut (tests/mutation.sh), which runs pytest inside its own process and
-    reads the verdict from ``pytest.main``.
-    """
-    if "MUTANT_UNDER_TEST" in os.environ:
-        return
-    exit_skipping_teardown(_EXIT_STATUS[0])

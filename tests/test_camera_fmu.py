@@ -127,18 +127,13 @@ import numpy as np
 inputs = np.array(rows, dtype=[(name, float) for name in names])
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.096, step_size=0.008, input=inputs)
 print(result["psi"][-1], result["u"][-1])
-print(sys.modules["pendulum3d.camera.model"].__file__)  # imported by the FMU, not by this script
-# end as the package's processes do: pythonfmu's exit teardown aborts about 1 in 4 exits
-from pendulum3d.cosim.fmi import exit_skipping_teardown
-exit_skipping_teardown(0)
+# imported by the FMU under its own package's name, not by this script
+print(*(m.__file__ for n, m in sys.modules.items() if n.endswith(".camera.model")))
 """
 
 
 def test_fmu_runs_its_bundled_camera_in_a_fresh_process(camera_fmu, tmp_path):
-    """Only in a fresh process does the FMU run the copy it carries.
-
-    All pythonfmu FMUs of a process share one interpreter.
-    """
+    """The FMU runs the copy it carries, in its build's package (resources/pendulum3d_...)."""
     completed = subprocess.run(
         [sys.executable, "-c", FRESH_PROCESS_RUN, str(camera_fmu)],
         capture_output=True,
@@ -154,4 +149,5 @@ def test_fmu_runs_its_bundled_camera_in_a_fresh_process(camera_fmu, tmp_path):
     for k in range(12):  # 96 ms
         model.step(k * 0.008, 0.008, *ball)
     assert (psi, u) == (model.psi, model.u)  # same code, same seed: the same numbers
-    assert "resources" in Path(module_file).parts
+    parts = Path(module_file).parts
+    assert "resources" in parts and parts[parts.index("resources") + 1].startswith("pendulum3d_")

@@ -55,14 +55,15 @@ def test_slave_that_raises_stops_with_its_message(test_fmus):
     result = _hold_system(test_fmus, raise_at=0.005).run(0.02)
     assert result.stop.kind == "fmu_error"
     assert result.stop.time == pytest.approx(0.005)
-    # the glue reports the exception as a failed step (pythonfmu: fmi2Discard) with the message
-    assert "fmi2DoStep returned fmi2Discard at t = 0.005 s" in result.stop.message
+    # the binary reports the exception as fmi2Error, with the line of the FMU's file
+    assert "fmi2DoStep returned fmi2Error at t = 0.005 s" in result.stop.message
     assert "RuntimeError: sample-and-hold broke" in result.stop.message
+    assert "sample_hold_fmu.py, line " in result.stop.message
     assert result.columns["time"][-1] == pytest.approx(0.005)  # kept up to the fault
 
 
 def test_discard_is_a_failure(test_fmus, monkeypatch):
-    """fmi2Discard (which pythonfmu cannot return) ends the run like fmi2Error."""
+    """fmi2Discard ends the run like fmi2Error."""
     original = master_module.FmuInstance
 
     class Discarding(original):
@@ -234,7 +235,7 @@ def test_errors_reach_a_process_pool_intact(fmu_dir):
     with ProcessPoolExecutor(1) as pool:
         for document, error, text in (
             (bad, ScenarioError, "stop_time: -1.0 is not allowed"),
-            (refused, FmuError, "controller: fmi2ExitInitializationMode returned fmi2Fatal"),
+            (refused, FmuError, "controller: fmi2ExitInitializationMode returned fmi2Error"),
         ):
             with pytest.raises(error, match=text) as here:
                 run_scenario(document, fmu_dir=fmu_dir, write=False)

@@ -331,18 +331,13 @@ import fmpy
 start = {"psi_0": 0.03}
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.5, step_size=0.001, start_values=start)
 print(result["psi"][-1], result["ball_Z"][-1])
-print(sys.modules["pendulum3d.plant.model"].__file__)  # imported by the FMU, not by this script
-# end as the package's processes do: pythonfmu's exit teardown aborts about 1 in 4 exits
-from pendulum3d.cosim.fmi import exit_skipping_teardown
-exit_skipping_teardown(0)
+# imported by the FMU under its own package's name, not by this script
+print(*(m.__file__ for n, m in sys.modules.items() if n.endswith(".plant.model")))
 """
 
 
 def test_fmu_runs_its_bundled_model_in_a_fresh_process(pendulum_fmu, tmp_path):
-    """Only in a fresh process does the FMU run the copy it carries.
-
-    All pythonfmu FMUs of a process share one interpreter.
-    """
+    """The FMU runs the copy it carries, in its build's package (resources/pendulum3d_...)."""
     completed = subprocess.run(
         [sys.executable, "-c", FRESH_PROCESS_RUN, pendulum_fmu],
         capture_output=True,
@@ -357,4 +352,5 @@ def test_fmu_runs_its_bundled_model_in_a_fresh_process(pendulum_fmu, tmp_path):
     simulate(model, 0.0, 0.0, 0.001, 500)
     assert psi == pytest.approx(model.state[0], rel=1e-12)
     assert ball_Z == pytest.approx(model.ball_position()[2], rel=1e-12)
-    assert "resources" in Path(module_file).parts
+    parts = Path(module_file).parts
+    assert "resources" in parts and parts[parts.index("resources") + 1].startswith("pendulum3d_")

@@ -51,6 +51,4 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    from pendulum3d.cosim.fmi import exit_skipping_teardown
-
-    exit_skipping_teardown(main(sys.argv[1:]))
+    sys.exit(main(sys.argv[1:]))

@@ -77,8 +77,6 @@ def _exit_when_orphaned(parent: int) -> None:
 
 def main(argv: list[str]) -> None:
     """Serve cases from the pipe ``argv[0]``, answer on ``argv[1]``, until the pipe closes."""
-    from pendulum3d.cosim.fmi import exit_skipping_teardown
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the client's to handle
     requests = Connection(int(argv[0]), writable=False)
     replies = Connection(int(argv[1]), readable=False)
@@ -98,7 +96,6 @@ def main(argv: list[str]) -> None:
             replies.send_bytes(pickle.dumps(reply))
         except OSError:
             break
-    exit_skipping_teardown(0)  # pythonfmu's exit-time use-after-free (cosim.fmi)
 
 
 if __name__ == "__main__":

@@ -136,9 +136,6 @@ def main(argv: list[str] | None = None) -> None:
             f"{1e3 * entry['largest_balanced_delay_s']:17.0f} "
             f"{'-' if failing is None else f'{1e3 * failing:.0f}':>12s}"
         )
-    from pendulum3d.cosim.fmi import exit_skipping_teardown
-
-    exit_skipping_teardown(0)
 
 
 if __name__ == "__main__":

@@ -131,9 +131,6 @@ def main() -> None:
         "regulation.yaml at twice the largest delay balanced without prediction",
     )
     tracking_figure()
-    from pendulum3d.cosim.fmi import exit_skipping_teardown
-
-    exit_skipping_teardown(0)
 
 
 if __name__ == "__main__":

@@ -140,9 +140,6 @@ def main(argv: list[str] | None = None) -> None:
             f"predict={str(entry['predict']):5s} fell={str(entry['fell']):5s} RMS e (t >= 60 s) "
             f"{1e3 * entry['rms_tracking_error_window_m']:.3f} mm"
         )
-    from pendulum3d.cosim.fmi import exit_skipping_teardown
-
-    exit_skipping_teardown(0)
 
 
 if __name__ == "__main__":

@@ -1,19 +1,20 @@
 /*
  * A minimal FMI 2.0 co-simulation host in C, to prove that our FMUs load in a process
- * that is not Python.  It dlopen()s the FMU binary (RTLD_NOW | RTLD_GLOBAL with MODE
- * "global", RTLD_NOW | RTLD_LOCAL with "local"), then calls fmi2Instantiate, fmi2SetReal
- * (parameters), fmi2SetupExperiment, fmi2Enter- and fmi2ExitInitializationMode,
- * fmi2DoStep N times, fmi2GetReal, fmi2Terminate and fmi2FreeInstance.
+ * that is not Python, live side by side and let the process end normally.  It dlopen()s
+ * each FMU binary (RTLD_NOW | RTLD_GLOBAL with MODE "global", RTLD_NOW | RTLD_LOCAL with
+ * "local"), calls fmi2Instantiate, fmi2SetReal (parameters), fmi2SetupExperiment,
+ * fmi2Enter- and fmi2ExitInitializationMode of each, then fmi2DoStep of each in turn N
+ * times, fmi2GetReal, fmi2Terminate and fmi2FreeInstance of each, dlclose()s them (not
+ * with FMU_HOST_KEEP_LOADED set in the environment) and returns from main.  With
+ * FMU_HOST_SKIP_EXIT set it ends with _exit() instead, the libraries still loaded: for
+ * pythonfmu's binary (the build's fallback), which reads freed memory when it is unloaded.
  *
  * Usage:
- *   fmu_host MODE BINARY GUID RESOURCE_URI STEP N [set VR VALUE]... [get VR]...
- * Prints one line "VR VALUE" per `get` after the last step (%.17g), and "ok" at the end.
- * Exit code 0 on success, 1 on any failed call (with a message on stderr), 2 on bad use.
- *
- * It ends with _exit(), skipping the exit handlers: pythonfmu 0.7's binary reads freed
- * memory at process exit (its finalizePythonInterpreter destructor uses the PyState that
- * a static destructor has already deleted; valgrind shows it), which can abort the process
- * after everything above has been done (docs/interop.md).
+ *   fmu_host MODE STEP N FMU [FMU]...
+ *   FMU = BINARY GUID RESOURCE_URI [set VR VALUE]... [get VR]... ;
+ * (each FMU's arguments end with a ";" argument).  Prints one line "I VR VALUE" per `get`
+ * of the I-th FMU after the last step (%.17g), and "ok" at the end.  Exit code 0 on
+ * success, 1 on any failed call (with a message on stderr), 2 on bad use.
  */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -47,6 +48,20 @@ typedef fmi2Status (*RealAccess)(fmi2Component, const fmi2ValueReference *, size
 typedef fmi2Status (*DoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
 typedef void (*FreeInstance)(fmi2Component);
 
+#define MAX_FMUS 4
+
+typedef struct {
+    void *library;
+    fmi2Component component;
+    char **arguments; /* [set VR VALUE]... [get VR]... */
+    int n_arguments;
+    SetupExperiment setup;
+    ComponentCall enter, exit_init, terminate;
+    RealAccess set_real, get_real;
+    DoStep do_step;
+    FreeInstance free_instance;
+} Fmu;
+
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                    fmi2String category, fmi2String message, ...)
 {
@@ -78,73 +93,109 @@ static void check(fmi2Status status, const char *call)
     }
 }
 
+static void open_fmu(Fmu *fmu, int scope, const char *binary, const char *guid,
+                     const char *resources, const char *name)
+{
+    fmu->library = dlopen(binary, RTLD_NOW | scope);
+    if (fmu->library == NULL) {
+        fprintf(stderr, "fmu_host: dlopen failed: %s\n", dlerror());
+        exit(1);
+    }
+    Instantiate instantiate = (Instantiate)symbol(fmu->library, "fmi2Instantiate");
+    fmu->setup = (SetupExperiment)symbol(fmu->library, "fmi2SetupExperiment");
+    fmu->enter = (ComponentCall)symbol(fmu->library, "fmi2EnterInitializationMode");
+    fmu->exit_init = (ComponentCall)symbol(fmu->library, "fmi2ExitInitializationMode");
+    fmu->terminate = (ComponentCall)symbol(fmu->library, "fmi2Terminate");
+    fmu->set_real = (RealAccess)symbol(fmu->library, "fmi2SetReal");
+    fmu->get_real = (RealAccess)symbol(fmu->library, "fmi2GetReal");
+    fmu->do_step = (DoStep)symbol(fmu->library, "fmi2DoStep");
+    fmu->free_instance = (FreeInstance)symbol(fmu->library, "fmi2FreeInstance");
+    static fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmu->component = instantiate(name, 1 /* fmi2CoSimulation */, guid, resources, &callbacks, 0, 1);
+    if (fmu->component == NULL) {
+        fprintf(stderr, "fmu_host: fmi2Instantiate returned NULL\n");
+        exit(1);
+    }
+}
+
 int main(int argc, char **argv)
 {
-    if (argc < 7 || (strcmp(argv[1], "global") != 0 && strcmp(argv[1], "local") != 0)) {
-        fprintf(stderr,
-                "usage: %s global|local BINARY GUID RESOURCE_URI STEP N [set VR VALUE]... "
-                "[get VR]...\n",
+    if (argc < 8 || (strcmp(argv[1], "global") != 0 && strcmp(argv[1], "local") != 0)) {
+        fprintf(stderr, "usage: %s global|local STEP N BINARY GUID RESOURCE_URI [set VR VALUE]... "
+                        "[get VR]... ; [BINARY ...]\n",
                 argv[0]);
         return 2;
     }
     int scope = strcmp(argv[1], "global") == 0 ? RTLD_GLOBAL : RTLD_LOCAL;
-    const char *binary = argv[2], *guid = argv[3], *resources = argv[4];
-    double step = atof(argv[5]);
-    long n = atol(argv[6]);
-    argv++; /* the value arguments below start at argv[6] */
-    argc--;
-
-    void *library = dlopen(binary, RTLD_NOW | scope);
-    if (library == NULL) {
-        fprintf(stderr, "fmu_host: dlopen failed: %s\n", dlerror());
-        return 1;
-    }
-    Instantiate instantiate = (Instantiate)symbol(library, "fmi2Instantiate");
-    SetupExperiment setup = (SetupExperiment)symbol(library, "fmi2SetupExperiment");
-    ComponentCall enter = (ComponentCall)symbol(library, "fmi2EnterInitializationMode");
-    ComponentCall exit_init = (ComponentCall)symbol(library, "fmi2ExitInitializationMode");
-    ComponentCall terminate = (ComponentCall)symbol(library, "fmi2Terminate");
-    RealAccess set_real = (RealAccess)symbol(library, "fmi2SetReal");
-    RealAccess get_real = (RealAccess)symbol(library, "fmi2GetReal");
-    DoStep do_step = (DoStep)symbol(library, "fmi2DoStep");
-    FreeInstance free_instance = (FreeInstance)symbol(library, "fmi2FreeInstance");
-
-    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = instantiate("c_host", 1 /* fmi2CoSimulation */, guid, resources, &callbacks,
-                                  0, 1);
-    if (c == NULL) {
-        fprintf(stderr, "fmu_host: fmi2Instantiate returned NULL\n");
-        return 1;
-    }
-    for (int i = 6; i + 2 < argc; i++) {
-        if (strcmp(argv[i], "set") == 0) {
-            fmi2ValueReference vr = (fmi2ValueReference)atol(argv[i + 1]);
-            fmi2Real value = atof(argv[i + 2]);
-            check(set_real(c, &vr, 1, &value), "fmi2SetReal");
-            i += 2;
+    double step = atof(argv[2]);
+    long n = atol(argv[3]);
+    Fmu fmus[MAX_FMUS];
+    int n_fmus = 0;
+    for (int i = 4; i < argc;) {
+        if (n_fmus == MAX_FMUS || i + 2 >= argc) {
+            fprintf(stderr, "fmu_host: too many FMUs or an incomplete one\n");
+            return 2;
         }
+        Fmu *fmu = &fmus[n_fmus];
+        char name[32];
+        snprintf(name, sizeof name, "c_host_%d", n_fmus);
+        open_fmu(fmu, scope, argv[i], argv[i + 1], argv[i + 2], name);
+        fmu->arguments = argv + i + 3;
+        fmu->n_arguments = 0;
+        for (i += 3; i < argc && strcmp(argv[i], ";") != 0; i++) {
+            fmu->n_arguments++;
+        }
+        i++; /* the ";" */
+        n_fmus++;
     }
-    check(setup(c, 0, 0.0, 0.0, 1, step * n), "fmi2SetupExperiment");
-    check(enter(c), "fmi2EnterInitializationMode");
-    check(exit_init(c), "fmi2ExitInitializationMode");
+    for (int f = 0; f < n_fmus; f++) {
+        Fmu *fmu = &fmus[f];
+        for (int i = 0; i + 2 < fmu->n_arguments; i++) {
+            if (strcmp(fmu->arguments[i], "set") == 0) {
+                fmi2ValueReference vr = (fmi2ValueReference)atol(fmu->arguments[i + 1]);
+                fmi2Real value = atof(fmu->arguments[i + 2]);
+                check(fmu->set_real(fmu->component, &vr, 1, &value), "fmi2SetReal");
+                i += 2;
+            }
+        }
+        check(fmu->setup(fmu->component, 0, 0.0, 0.0, 1, step * n), "fmi2SetupExperiment");
+        check(fmu->enter(fmu->component), "fmi2EnterInitializationMode");
+        check(fmu->exit_init(fmu->component), "fmi2ExitInitializationMode");
+    }
     for (long k = 0; k < n; k++) {
-        check(do_step(c, k * step, step, 1), "fmi2DoStep");
-    }
-    for (int i = 6; i < argc; i++) {
-        if (strcmp(argv[i], "set") == 0) {
-            i += 2;
-        } else if (strcmp(argv[i], "get") == 0 && i + 1 < argc) {
-            fmi2ValueReference vr = (fmi2ValueReference)atol(argv[i + 1]);
-            fmi2Real value;
-            check(get_real(c, &vr, 1, &value), "fmi2GetReal");
-            printf("%u %.17g\n", vr, value);
-            i += 1;
+        for (int f = 0; f < n_fmus; f++) {
+            check(fmus[f].do_step(fmus[f].component, k * step, step, 1), "fmi2DoStep");
         }
     }
-    check(terminate(c), "fmi2Terminate");
-    free_instance(c);
+    for (int f = 0; f < n_fmus; f++) {
+        Fmu *fmu = &fmus[f];
+        for (int i = 0; i < fmu->n_arguments; i++) {
+            if (strcmp(fmu->arguments[i], "set") == 0) {
+                i += 2;
+            } else if (strcmp(fmu->arguments[i], "get") == 0 && i + 1 < fmu->n_arguments) {
+                fmi2ValueReference vr = (fmi2ValueReference)atol(fmu->arguments[i + 1]);
+                fmi2Real value;
+                check(fmu->get_real(fmu->component, &vr, 1, &value), "fmi2GetReal");
+                printf("%d %u %.17g\n", f, vr, value);
+                i += 1;
+            }
+        }
+    }
+    for (int f = 0; f < n_fmus; f++) {
+        check(fmus[f].terminate(fmus[f].component), "fmi2Terminate");
+        fmus[f].free_instance(fmus[f].component);
+    }
+    int skip_exit = getenv("FMU_HOST_SKIP_EXIT") != NULL;
+    if (getenv("FMU_HOST_KEEP_LOADED") == NULL && !skip_exit) {
+        for (int f = 0; f < n_fmus; f++) {
+            dlclose(fmus[f].library);
+        }
+    } /* else the libraries end with the process */
     printf("ok\n");
-    fflush(stdout);
-    fflush(stderr);
-    _exit(0);
+    if (skip_exit) {
+        fflush(stdout);
+        fflush(stderr);
+        _exit(0);
+    }
+    return 0;
 }

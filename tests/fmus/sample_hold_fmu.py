@@ -1,8 +1,8 @@
 """Test system for the master: y holds the input u seen at the start of each step.
 
-For the master's fault handling tests: from ``fail_at`` on doStep reports failure
-(fmi2Error), from ``raise_at`` on it raises a Python exception, and from ``nan_at`` on the
-output is NaN (negative: never).
+For the master's fault handling tests: from ``fail_at`` on do_step returns false (the
+slave asks to end the simulation: fmi2Discard), from ``raise_at`` on it raises a Python
+exception (fmi2Error), and from ``nan_at`` on the output is NaN (negative: never).
 """
 
 import math
@@ -16,7 +16,7 @@ class SampleHold(ModelSlave):
         Variable("u", "input", 0.0, "1", "input"),
         Variable("y", "output", 0.0, "1", "u at the start of the last step"),
         Variable("steps", "output", 0.0, "1", "number of doStep calls"),
-        Variable("fail_at", "parameter", -1.0, "s", "time of a simulated fmi2Error"),
+        Variable("fail_at", "parameter", -1.0, "s", "time from which doStep returns false"),
         Variable("nan_at", "parameter", -1.0, "s", "time from which y is NaN"),
         Variable("raise_at", "parameter", -1.0, "s", "time from which doStep raises"),
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from tests.golden import (
     GOLDEN_CONTROLLERS,
@@ -39,6 +40,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from pendulum3d.cosim.fmi import exit_skipping_teardown
-
-    exit_skipping_teardown(main())
+    sys.exit(main())

@@ -1,0 +1,128 @@
+"""The package's own FMI binary of the Python FMUs (cosim/csrc): statuses as FMI 2.0 says.
+
+Through the raw functions of the binary, as the master calls them: a step that raises is
+fmi2Error with the exception and its line logged, the later steps are refused, a do_step
+that returns false asks to end the simulation (fmi2Discard, fmi2Terminated), a setter that
+raises is fmi2Error.
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+import pytest
+
+from pendulum3d.cosim.fmi import FmuInstance, real_array, reference_array
+
+FMI2_OK, FMI2_DISCARD, FMI2_ERROR = 0, 2, 3
+FMI2_TERMINATED = 3  # fmi2StatusKind
+STEP = 0.001
+
+
+@pytest.fixture
+def hold(test_fmus):
+    """The sample-and-hold test FMU, initialised, and the messages it logs."""
+    messages = []
+
+    def open_hold(**start):
+        instance = FmuInstance(test_fmus["SampleHold"], "hold", log=messages.append)
+        instance.set_start_values(start)
+        instance.initialize(0.0, 1.0)
+        opened.append(instance)
+        return instance
+
+    opened: list[FmuInstance] = []
+    yield open_hold, messages
+    for instance in opened:
+        instance.close()
+
+
+def _step(instance: FmuInstance, k: int) -> int:
+    return instance.do_step_function(instance.component_pointer, k * STEP, STEP, 1)
+
+
+def _terminated(instance: FmuInstance) -> tuple[int, int]:
+    value = ctypes.c_int(-1)
+    status = instance._library.fmi2GetBooleanStatus(
+        instance.component_pointer, FMI2_TERMINATED, ctypes.byref(value)
+    )
+    return status, value.value
+
+
+def test_a_step_that_raises_is_an_error_with_the_exception_and_its_line(hold):
+    open_hold, messages = hold
+    instance = open_hold(raise_at=0.002)
+    assert [_step(instance, k) for k in range(3)] == [FMI2_OK, FMI2_OK, FMI2_ERROR]
+    (failed,) = [m for m in messages if m.status == FMI2_ERROR]
+    assert failed.instance == "hold" and failed.category == "logStatusError"
+    # type, message and the innermost frame in the FMU's own files (the shell's raise)
+    assert failed.text.startswith(
+        "doStep at t = 0.002 s failed: RuntimeError: sample-and-hold broke at t = 0.0020 s ("
+    )
+    assert failed.text.endswith("/sample_hold_fmu.py, line 28, in do_step)")
+    assert instance.get_reals(["steps"]) == [2.0]  # the outputs can still be read
+    assert _terminated(instance) == (FMI2_OK, 0)
+
+
+def test_after_a_failed_step_every_later_step_is_refused(hold):
+    open_hold, messages = hold
+    instance = open_hold(raise_at=0.001)
+    assert [_step(instance, k) for k in range(4)] == [FMI2_OK] + [FMI2_ERROR] * 3
+    refusals = [m.text for m in messages if "refused" in m.text]
+    assert refusals == [
+        "doStep at t = 0.002 s refused: the step at t = 0.001 s failed",
+        "doStep at t = 0.003 s refused: the step at t = 0.001 s failed",
+    ]
+    assert instance.get_reals(["steps"]) == [1.0]  # no step was taken after the failure
+
+
+def test_a_step_that_returns_false_asks_to_end_the_simulation(hold):
+    """pythonfmu's terminate request: fmi2Discard, then fmi2GetBooleanStatus(fmi2Terminated)
+    is true (FMI 2.0, 4.2.3); a step after it is refused."""
+    open_hold, messages = hold
+    instance = open_hold(fail_at=0.002)
+    assert _terminated(instance) == (FMI2_OK, 0)
+    assert [_step(instance, k) for k in range(3)] == [FMI2_OK, FMI2_OK, FMI2_DISCARD]
+    assert _terminated(instance) == (FMI2_OK, 1)
+    assert not [m for m in messages if m.status >= FMI2_DISCARD]  # a request, no failure
+    last_time = ctypes.c_double()
+    status = instance._library.fmi2GetRealStatus(
+        instance.component_pointer,
+        2,
+        ctypes.byref(last_time),  # fmi2LastSuccessfulTime
+    )
+    assert (status, last_time.value) == (FMI2_OK, pytest.approx(0.002))
+    assert _step(instance, 3) == FMI2_ERROR
+    assert messages[-1].text == (
+        "doStep at t = 0.003 s refused: the FMU asked to end the simulation at t = 0.002 s"
+    )
+
+
+def test_a_setter_that_raises_is_an_error_and_the_instance_steps_no_more(hold):
+    open_hold, messages = hold
+    instance = open_hold()
+    # value reference 999 is no Real of the FMU: the glue's set_real raises KeyError
+    status = instance.set_real_function(
+        instance.component_pointer, reference_array([999]), ctypes.c_size_t(1), real_array(1)
+    )
+    assert status == FMI2_ERROR
+    assert messages[-1].status == FMI2_ERROR
+    assert messages[-1].text.startswith("fmi2SetReal failed: KeyError: ")
+    assert "value reference 999" in messages[-1].text
+    assert _step(instance, 0) == FMI2_ERROR
+    assert messages[-1].text == "doStep at t = 0 s refused: fmi2SetReal failed"
+
+
+def test_values_set_and_read_through_the_kept_tuples_and_lists(hold):
+    """The binary keeps one tuple per array of value references and reuses the list of
+    values: the same array with other values, and other arrays, still read back right."""
+    open_hold, _ = hold
+    instance = open_hold()
+    u = reference_array([instance.value_reference("u")])
+    one = ctypes.c_size_t(1)
+    for k, value in enumerate((1.5, -2.0, 3.25)):
+        values = (ctypes.c_double * 1)(value)
+        assert instance.set_real_function(instance.component_pointer, u, one, values) == FMI2_OK
+        assert _step(instance, k) == FMI2_OK
+        assert instance.get_reals(["y", "steps", "u"]) == [value, k + 1.0, value]
+        assert instance.get_reals(["u"]) == [value]
