@@ -227,12 +227,41 @@ def measure_compare() -> dict:
 
 
 # -- single FMI calls ---------------------------------------------------------------------------
-def measure_fmi_calls(fmu_dir: Path, calls: int = 20000) -> dict:
-    """µs per raw ``fmi2DoStep``/``fmi2GetReal``/``fmi2SetReal`` as the master calls them."""
+#: A pythonfmu slave that does nothing: its fmi2DoStep is the binary's cost alone.
+EMPTY_SLAVE_SOURCE = '''"""A slave whose step does nothing (``cosim bench``)."""
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class EmptySlave(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.y = 0.0  # FMI 2.0 asks for at least one variable
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+
+def build_empty_slave(folder: Path) -> Path:
+    """Build ``EmptySlave.fmu`` (:data:`EMPTY_SLAVE_SOURCE`) into ``folder``."""
+    from pendulum3d.cosim.build import build_source
+    from pendulum3d.fmus.catalogue import FmuSource
+
+    folder.mkdir(parents=True, exist_ok=True)
+    shell = folder / "empty_slave.py"
+    shell.write_text(EMPTY_SLAVE_SOURCE)
+    return build_source(FmuSource("EmptySlave", str(shell), ()), folder, force=False)[0]
+
+
+def measure_fmi_calls(plant_fmu: Path, empty_fmu: Path, calls: int = 20000) -> dict:
+    """µs per raw ``fmi2GetReal``/``fmi2SetReal`` of the plant and ``fmi2DoStep`` of the
+    plant and of an empty slave, as the master calls them (ready ctypes arguments)."""
     from pendulum3d.cosim.fmi import FmuInstance, real_array, reference_array
 
     result = {}
-    fmu = FmuInstance(fmu_dir / "Pendulum3D.fmu", "plant")
+    fmu = FmuInstance(plant_fmu, "plant")
     try:
         fmu.initialize(0.0, 1e9)
         outputs = [v.name for v in fmu.model_description.modelVariables if v.causality == "output"]
@@ -254,6 +283,13 @@ def measure_fmi_calls(fmu_dir: Path, calls: int = 20000) -> dict:
         result["doStep_plant"] = _per_call(partial(do_step, component, 0.0, 0.001, 1), calls)
     finally:
         fmu.close()
+    empty = FmuInstance(empty_fmu, "empty")
+    try:
+        empty.initialize(0.0, 1e9)
+        step = partial(empty.do_step_function, empty.component_pointer, 0.0, 0.001, 1)
+        result["doStep_empty"] = _per_call(step, calls)
+    finally:
+        empty.close()
     return result
 
 
@@ -282,6 +318,7 @@ def run_benchmark(
     scenario = load_scenario(SCENARIO, controller=CONTROLLER)
     mode = scenario.components["camera"].start_values.get("mode", "image")
     build_all(default_fmu_dir())  # built once here, so no run below pays for a build
+    empty_fmu = build_empty_slave(Path(tempfile.mkdtemp(prefix="cosim-bench-")))
     report = {
         "machine": {
             "platform": platform.platform(),
@@ -294,7 +331,7 @@ def run_benchmark(
         "camera_mode": mode,
         "stop_time_s": scenario.stop_time,
         "step_s": scenario.step,
-        "fmi_calls_us": measure_fmi_calls(default_fmu_dir()),
+        "fmi_calls_us": measure_fmi_calls(default_fmu_dir() / "Pendulum3D.fmu", empty_fmu),
         "master": measure_master(scenario, repeat),
         "direct": measure_direct(scenario, repeat),
     }
@@ -413,7 +450,7 @@ def format_report(report: dict) -> str:
     calls = report["fmi_calls_us"]
     lines += [
         "",
-        "single FMI calls into Pendulum3D.fmu [us]: "
+        "single FMI calls into Pendulum3D.fmu and an empty slave [us]: "
         + ", ".join(f"{k} {v:.2f}" for k, v in calls.items()),
     ]
     lines += [

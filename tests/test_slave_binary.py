@@ -3,16 +3,24 @@
 Through the raw functions of the binary, as the master calls them: a step that raises is
 fmi2Error with the exception and its line logged, the later steps are refused, a do_step
 that returns false asks to end the simulation (fmi2Discard, fmi2Terminated), a setter that
-raises is fmi2Error.
+raises is fmi2Error.  And a closed loop gives the same numbers under this binary and under
+pythonfmu's (the build's fallback).
 """
 
 from __future__ import annotations
 
 import ctypes
+import json
+import os
+import subprocess
+import sys
+import zipfile
 
 import pytest
 
 from pendulum3d.cosim.fmi import FmuInstance, real_array, reference_array
+
+from .conftest import SCENARIOS
 
 FMI2_OK, FMI2_DISCARD, FMI2_ERROR = 0, 2, 3
 FMI2_TERMINATED = 3  # fmi2StatusKind
@@ -59,7 +67,8 @@ def test_a_step_that_raises_is_an_error_with_the_exception_and_its_line(hold):
     assert failed.text.startswith(
         "doStep at t = 0.002 s failed: RuntimeError: sample-and-hold broke at t = 0.0020 s ("
     )
-    assert failed.text.endswith("/sample_hold_fmu.py, line 28, in do_step)")
+    assert failed.text.endswith(".py, line 28, in do_step)")
+    assert "(sample_hold_fmu_" in failed.text  # the shell, named after its build
     assert instance.get_reals(["steps"]) == [2.0]  # the outputs can still be read
     assert _terminated(instance) == (FMI2_OK, 0)
 
@@ -126,3 +135,45 @@ def test_values_set_and_read_through_the_kept_tuples_and_lists(hold):
         assert _step(instance, k) == FMI2_OK
         assert instance.get_reals(["y", "steps", "u"]) == [value, k + 1.0, value]
         assert instance.get_reals(["u"]) == [value]
+
+
+#: One short closed loop (argv: scenario, controller, FMU folder); prints the SHA-256 of
+#: every column.  It ends with os._exit: pythonfmu's binary (the fallback) may abort the
+#: process at exit, after the run, when it reads memory it has freed.
+CLOSED_LOOP_RUN = """
+import hashlib, json, os, sys
+import numpy as np
+from pendulum3d.cosim.run import run_scenario
+result = run_scenario(
+    sys.argv[1], controller=sys.argv[2], stop_time=1.0, fmu_dir=sys.argv[3], write=False
+)
+columns = {n: np.ascontiguousarray(v, dtype=np.float64) for n, v in result.columns.items()}
+print(json.dumps({n: hashlib.sha256(v.tobytes()).hexdigest() for n, v in columns.items()}))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def test_the_closed_loop_is_bit_identical_under_both_binaries(tmp_path):
+    """circle_ramp with the robust tracker (plant, camera, controller, reference) for 1 s:
+    every column the same to the last bit with our binary and with pythonfmu's."""
+    digests = {}
+    for binary, compiler in (("ours", None), ("pythonfmu", str(tmp_path / "no-compiler"))):
+        environment = {k: v for k, v in os.environ.items() if k != "CC"}
+        if compiler is not None:
+            environment["CC"] = compiler
+        done = subprocess.run(
+            [sys.executable, "-c", CLOSED_LOOP_RUN, str(SCENARIOS / "circle_ramp.yaml")]
+            + ["robust_tracking", str(tmp_path / binary)],
+            capture_output=True,
+            text=True,
+            env=environment,
+            timeout=600,
+        )
+        assert done.returncode == 0, done.stderr
+        assert ("the FMUs carry pythonfmu's binary" in done.stderr) == (compiler is not None)
+        digests[binary] = json.loads(done.stdout.splitlines()[-1])
+        with zipfile.ZipFile(tmp_path / binary / "Pendulum3D.fmu") as archive:
+            carried = archive.read("binaries/linux64/Pendulum3D.so")
+        assert (b"PySlaveInstance" in carried) == (binary == "pythonfmu")
+    assert len(digests["ours"]) > 20 and digests["ours"] == digests["pythonfmu"]
