@@ -149,3 +149,14 @@ def test_two_builds_of_an_fmu_run_side_by_side_each_with_its_own_code(two_plant_
     assert psi_original == pytest.approx(_psi_after(9.81), rel=1e-12)
     assert psi_changed == pytest.approx(_psi_after(5.0), rel=1e-12)
     assert abs(psi_original - psi_changed) > 0.01  # it falls slower under g = 5
+
+
+def test_the_fmi_access_imports_no_model_package():
+    """FMUs run their own code, so cosim/fmi.py need not import the host's models first."""
+    code = (
+        "import sys, pendulum3d.cosim.fmi\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[:2] in (\n"
+        "    ['pendulum3d', 'plant'], ['pendulum3d', 'camera'], ['pendulum3d', 'controllers'])))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"

@@ -478,12 +478,11 @@ static Key *key_of(Instance *c, const fmi2ValueReference vr[], size_t n)
     key->n = 0;
     key->references = malloc((n ? n : 1) * sizeof *vr);
     key->tuple = PyTuple_New((Py_ssize_t)n);
-    if (key->references == NULL || key->tuple == NULL) {
+    if (key->references == NULL || key->tuple == NULL) { /* the slot stays unused (n = 0) */
         free(key->references);
         key->references = NULL;
         Py_CLEAR(key->tuple);
         PyErr_NoMemory();
-        c->n_keys -= key == &c->keys[c->n_keys - 1] && c->n_keys <= KEYS;
         return NULL;
     }
     for (size_t i = 0; i < n; i++) {
