@@ -58,7 +58,8 @@ def test_slave_that_raises_stops_with_its_message(test_fmus):
     # the binary reports the exception as fmi2Error, with the line of the FMU's file
     assert "fmi2DoStep returned fmi2Error at t = 0.005 s" in result.stop.message
     assert "RuntimeError: sample-and-hold broke" in result.stop.message
-    assert "sample_hold_fmu.py, line " in result.stop.message
+    assert "(sample_hold_fmu_" in result.stop.message  # the shell, named after its build
+    assert ".py, line 28, in do_step)" in result.stop.message
     assert result.columns["time"][-1] == pytest.approx(0.005)  # kept up to the fault
 
 

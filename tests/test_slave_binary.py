@@ -177,3 +177,14 @@ def test_the_closed_loop_is_bit_identical_under_both_binaries(tmp_path):
             carried = archive.read("binaries/linux64/Pendulum3D.so")
         assert (b"PySlaveInstance" in carried) == (binary == "pythonfmu")
     assert len(digests["ours"]) > 20 and digests["ours"] == digests["pythonfmu"]
+
+
+def test_the_line_is_found_also_in_a_second_extraction_of_the_fmu(hold):
+    """A second instance alive at once has a folder of its own, and runs the modules the
+    first one imported (same build, same names): its frame is still the FMU's own."""
+    open_hold, messages = hold
+    first = open_hold()
+    second = open_hold(raise_at=0.0)
+    assert second._unzip_dir != first._unzip_dir
+    assert _step(first, 0) == FMI2_OK and _step(second, 0) == FMI2_ERROR
+    assert messages[-1].text.endswith(".py, line 28, in do_step)")
