@@ -9,11 +9,12 @@ One run on one machine measures circle_ramp (120 s at 1 ms, image camera, robust
 (c) ``direct``: the same model and control code in one Python loop (:mod:`cosim.direct`);
 
 plus the whole ``cosim run --no-plot`` process, the cost of single FMI calls into a
-pythonfmu FMU, and (``--compare``) ``cosim compare`` of all eight controllers on both
-circle scenarios.  Wall times are the best of ``--repeat`` runs; the split per FMU comes
-from the best of as many runs with ``profile=True`` (the timers add about 1 us per
-step).  Prints a table and writes everything as JSON.  The package imports are deferred
-to the functions that use them, so that ``cosim --help`` stays fast.
+Python FMU (the plant, and a slave whose step does nothing), and (``--compare``)
+``cosim compare`` of all eight controllers on both circle scenarios.  Wall times are the
+best of ``--repeat`` runs; the split per FMU comes from the best of as many runs with
+``profile=True`` (the timers add about 1 us per step).  Prints a table and writes
+everything as JSON.  The package imports are deferred to the functions that use them, so
+that ``cosim --help`` stays fast.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ TARGETS = (
     ("process_wall_time_s", "`cosim run --no-plot` process [s]", 6.0, "max"),
     ("libcosim_over_master", "libcosim / our master (b)/(a)", 5.0, "min"),
     ("libcosim_no_observer_over_master", "libcosim without observer / ours (b')/(a)", 5.0, "min"),
-    ("master_over_direct", "FMI-coupled / direct-call (a)/(c)", 3.0, "max"),
+    ("master_over_direct", "FMI-coupled / direct-call (a)/(c)", 1.8, "max"),
     ("master_outside_over_inside", "master outside / inside FMU calls", 0.30, "max"),
     ("compare_wall_time_s", "`cosim compare` 8 controllers x 2 circles [s]", 60.0, "max"),
 )
