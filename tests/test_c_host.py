@@ -4,7 +4,8 @@ The program is compiled with the system C compiler, dlopen()s one or more FMU bi
 runs instantiate / setupExperiment / enter and exit initialisation / doStep x N / getReal /
 terminate / free, then dlclose()s them and returns from main.  The values it reads must
 equal those fmpy reads from the same FMU; under valgrind, two different FMUs of ours read
-and write no memory they should not, up to the end of the process.
+and write no memory they should not, up to the end of the process; the interpreter the
+first FMU starts ends exactly once.
 """
 
 from __future__ import annotations
@@ -22,8 +23,11 @@ import pytest
 import pythonfmu
 
 from pendulum3d.cosim import native
-from pendulum3d.cosim.build import build_fmu
+from pendulum3d.cosim.build import build_fmu, build_source
 from pendulum3d.cosim.native import LINUX_BINARY, PYGLOBAL_LIBRARY
+from pendulum3d.fmus.catalogue import FmuSource
+
+from .conftest import TESTS
 
 HOST_FOLDER = Path(__file__).resolve().parent / "c_host"
 HOST_SOURCE = HOST_FOLDER / "fmu_host.c"
@@ -175,6 +179,29 @@ def test_two_fmus_in_a_c_host_are_clean_under_valgrind_to_the_end(host, tmp_path
     values = _values(done, descriptions, reads)
     for (model, _, _), got in zip((REFERENCE, PLANT), values, strict=True):
         _assert_stepped(model, got)
+
+
+@pytest.mark.parametrize("unload", [True, False], ids=["dlclose", "loaded-until-exit"])
+def test_the_interpreter_ends_once_with_the_host(host, tmp_path, fmu_dir, unload):
+    """Python's exit handlers run exactly once, so the interpreter the first FMU started is
+    finalised once: at the last dlclose, or at the host's exit."""
+    marker_source = FmuSource("FinaliseMarker", str(TESTS / "fmus" / "finalise_marker_fmu.py"), ())
+    marker_fmu = build_source(marker_source, tmp_path / "built", force=False)[0]
+    model, start, read = REFERENCE
+    arguments = []
+    for fmu, folder, values, names in (
+        (build_fmu(model, fmu_dir), tmp_path / model, start, read),
+        (marker_fmu, tmp_path / "marker", {}, ["y"]),
+    ):
+        arguments.append(_fmu_arguments(folder, _extract(fmu, folder), values, names))
+    marker = tmp_path / "finalised.txt"
+    environment = {"FINALISE_MARKER": str(marker)}
+    if not unload:
+        environment["FMU_HOST_KEEP_LOADED"] = "1"
+    done = _run_host(host, arguments, "local", environment=environment)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "ok"
+    assert marker.read_text() == "finalised\n"
 
 
 @pytest.fixture
