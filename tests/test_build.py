@@ -101,31 +101,44 @@ def test_every_fmu_shell_needs_numpy_only():
 
 
 #: Two Pendulum3D builds in one process (argv: the two FMUs, then "import" to import the
-#: package first); prints psi at 0.3 s of each, fallen from psi_0 = 0.03 rad.
+#: package first); prints psi at 0.3 s of each, fallen from psi_0 = 0.03 rad.  It ends with
+#: os._exit: pythonfmu's binary (the fallback) may abort the process at exit, after the
+#: runs, when it reads memory it has freed.
 TWO_BUILDS_RUN = """
-import sys
+import os, sys
 if sys.argv[3] == "import":
     import pendulum3d.plant.model  # the host's own copy, imported first
 import fmpy
 for fmu in sys.argv[1:3]:
     result = fmpy.simulate_fmu(fmu, stop_time=0.3, step_size=0.001, start_values={"psi_0": 0.03})
     print(repr(float(result["psi"][-1])))
+sys.stdout.flush()
+os._exit(0)
 """
 
 
-@pytest.fixture(scope="module")
-def two_plant_builds(tmp_path_factory) -> tuple[Path, Path]:
-    """Pendulum3D.fmu as it is and built from a plant whose g is 5 instead of 9.81."""
+@pytest.fixture(scope="module", params=["ours", "pythonfmu"])
+def two_plant_builds(request, tmp_path_factory) -> tuple[Path, Path]:
+    """Pendulum3D.fmu as it is and built from a plant whose g is 5 instead of 9.81, with
+    our binary and with pythonfmu's (no C compiler)."""
     root = tmp_path_factory.mktemp("changed-package")
     shutil.copytree(build.PACKAGE_ROOT / "plant", root / "plant")
     model = root / "plant" / "model.py"
     model.write_text(model.read_text().replace("    g: float = 9.81\n", "    g: float = 5.0\n"))
-    original = build_source(FMUS["Pendulum3D"], tmp_path_factory.mktemp("original"), True)[0]
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(build, "PACKAGE_ROOT", root)
-        changed = build_source(FMUS["Pendulum3D"], tmp_path_factory.mktemp("changed"), True)[0]
-    assert built_digest(changed) != built_digest(original)
-    return original, changed
+        if request.param == "pythonfmu":
+            patch.setenv("CC", str(root / "no-compiler"))
+        native.slave_binary.cache_clear()
+        try:
+            original = build_source(FMUS["Pendulum3D"], tmp_path_factory.mktemp("original"), True)
+            patch.setattr(build, "PACKAGE_ROOT", root)
+            changed = build_source(FMUS["Pendulum3D"], tmp_path_factory.mktemp("changed"), True)
+        finally:
+            native.slave_binary.cache_clear()
+    assert built_digest(changed[0]) != built_digest(original[0])
+    carried = _linux_binary(changed[0])
+    assert (b"PySlaveInstance" in carried) == (request.param == "pythonfmu")
+    return original[0], changed[0]
 
 
 def _psi_after(g: float) -> float:
