@@ -16,6 +16,8 @@ import sys
 import threading
 import time as wall_clock
 
+from pendulum3d.cosim.fmi import EXTRACTIONS
+
 #: After a first Ctrl-C, how long the loop may take to reach its next safe point before
 #: the run says which FMU call it is waiting for [s].
 INTERRUPT_NOTICE_S = 2.0
@@ -164,8 +166,9 @@ def _exit_now(code: int) -> None:
     The one exit of the package that does not return normally: the main thread is inside
     an FMU call that does not return, so it cannot be joined, nor can the FMU be terminated
     or freed; an interpreter teardown would wait for it forever.  The results are written
-    by then; only the standard streams are flushed.
+    by then; the FMUs' free extraction folders are removed and the standard streams flushed.
     """
+    EXTRACTIONS.clear()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
