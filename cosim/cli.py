@@ -1,7 +1,8 @@
 """The ``cosim`` command line: one subcommand per module of :mod:`pendulum3d.cosim.commands`.
 
-Exit codes: 0 success; 1 a run that failed (an FMU error, NaN, Ctrl-C); 2 bad input
-(scenario, FMU, arguments), reported as one line on stderr without a traceback.
+Exit codes: 0 success; 1 a run that failed (an FMU error, NaN); 2 bad input (scenario, FMU,
+arguments), reported as one line on stderr without a traceback; 128 + the signal for a
+command a signal stopped (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP; :mod:`pendulum3d.cosim.signals`).
 """
 
 from __future__ import annotations
@@ -10,10 +11,10 @@ import argparse
 import os
 import sys
 
+from pendulum3d.cosim import signals
 from pendulum3d.cosim.commands import (
     EXIT_BAD_INPUT,
     EXIT_BROKEN_PIPE,
-    EXIT_INTERRUPTED,
     bench,
     build,
     calibrate,
@@ -62,10 +63,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_BAD_INPUT
     try:
-        return args.main(args)
-    except KeyboardInterrupt:
-        print("cosim: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        with signals.handled():
+            return args.main(args)
+    except KeyboardInterrupt as stop:  # Ctrl-C, SIGTERM, SIGHUP (signals.Terminated)
+        print(f"cosim: {signals.describe(signals.signal_of(stop))}", file=sys.stderr)
+        return signals.exit_code(signals.signal_of(stop))
 
 
 def console_main() -> None:

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import signal
 import threading
 import time as wall_clock
 from collections.abc import Callable, Sequence
@@ -57,6 +56,7 @@ from pendulum3d.cosim.fmi import (
     reference_array,
 )
 from pendulum3d.cosim.fmu_archive import model_description
+from pendulum3d.cosim.signals import StopFlag
 from pendulum3d.cosim.watchdog import CallRecord, Watchdog
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -128,7 +128,8 @@ class Limit:
 class StopInfo:
     """Why and when a run ended early."""
 
-    kind: str  # limit, nan, fmu_error, interrupted, aborted, fmu_timeout, output_error
+    kind: str  # limit, nan, fmu_error, interrupted, aborted, terminated, hangup, fmu_timeout,
+    # output_error
     time: float
     message: str
 
@@ -594,8 +595,9 @@ class Master:
             Receives the recorded rows a block at a time; by default they are kept in
             :attr:`MasterResult.columns`.
         on_abort : callable, optional
-            Called by the watchdog thread when the run must end inside an FMU call (a
-            second Ctrl-C, ``call_timeout``), after the recorded rows went to ``sink``:
+            Called by the watchdog thread when the run must end at once, also inside an
+            FMU call (a second Ctrl-C, SIGTERM, SIGHUP, ``call_timeout``), after the
+            recorded rows went to ``sink``:
             ``on_abort(result)`` writes what it needs and returns the exit code of the
             process, which then ends at once (the stuck call cannot be taken back).
         """
@@ -719,7 +721,7 @@ class Master:
         chunk = max(1, round(1.0 / h))  # report progress about once per simulated second
         stop: StopInfo | None = None
         steps_done = 0
-        interrupt = _InterruptFlag()
+        interrupt = StopFlag()
         started = wall_clock.perf_counter()
 
         def result(stop: StopInfo | None, steps: int, wall_time: float) -> MasterResult:
@@ -779,7 +781,8 @@ class Master:
             stop = StopInfo("fmu_error", error.time if error.time is not None else 0.0, message)
         except KeyboardInterrupt:
             t_stop = start_time + steps_done * h
-            stop = StopInfo("interrupted", t_stop, f"interrupted (Ctrl-C) at t = {t_stop:.3f} s")
+            message = f"{interrupt.describe()} at t = {t_stop:.3f} s"
+            stop = StopInfo(interrupt.reason, t_stop, message)
         except OSError as error:  # the sink could not write (a full disk)
             stop = StopInfo(
                 "output_error", calls.time, f"writing the results failed at t = "
@@ -1010,36 +1013,6 @@ def _cycle_through(start: str, edges: dict[str, list[str]], members: set[str]) -
                     following.append(successor)
         frontier = following
     return [start]
-
-
-class _InterruptFlag:
-    """Turn SIGINT into a flag the loop checks between chunks of steps.
-
-    A KeyboardInterrupt raised at an arbitrary bytecode would land inside an FMU's Python
-    code (pythonfmu slaves run in this interpreter) and leave that FMU broken; the flag
-    stops the run cleanly within one chunk (about one simulated second) instead.  Outside
-    the main thread the default handling is kept.
-    """
-
-    def __init__(self):
-        self.requested = False
-        self._previous = None
-        try:
-            self._previous = signal.signal(signal.SIGINT, self._request)
-        except ValueError:  # not the main thread
-            pass
-
-    def _request(self, signum, frame) -> None:
-        self.requested = True
-
-    @property
-    def installed(self) -> bool:
-        return self._previous is not None
-
-    def restore(self) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
 
 
 def output_names(specs: Sequence[InstanceSpec]) -> list[str]:

@@ -5,18 +5,16 @@ With ``write=True`` the recorded rows stream into the result files of a staging 
 (:class:`pendulum3d.cosim.metrics.RunMetrics`) and the plots come from a bounded,
 evenly decimated copy, so memory does not grow with the stop time.  The staging folder
 is swapped in when the run ends, however it ends: complete, stopped early, or aborted
-inside an FMU call by the master's watchdog.
+inside an FMU call by the master's watchdog (a second Ctrl-C, SIGTERM, SIGHUP, a call
+beyond ``call_timeout``).
 """
 
 from __future__ import annotations
 
 import math
-import signal
 import sys
-import threading
 import time as wall_clock
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,8 +31,9 @@ from pendulum3d.cosim.metrics import (
     metrics_of_blocks,
 )
 from pendulum3d.cosim.scenario import Scenario, load_scenario
+from pendulum3d.cosim.signals import deferred, reason_exit_code
 from pendulum3d.cosim.system import assemble, column_order, fall_limits
-from pendulum3d.cosim.watchdog import EXIT_ABORTED, EXIT_TIMEOUT
+from pendulum3d.cosim.watchdog import EXIT_TIMEOUT
 
 #: The columns the metrics read.
 METRIC_COLUMNS = (
@@ -125,9 +124,10 @@ def run_scenario(
         Wall-clock limit of one FMI call [s] (as ``--call-timeout``; overrides the
         scenario's ``call_timeout``).
     report : callable, optional
-        If the run is aborted inside an FMU call (second Ctrl-C, ``call_timeout``), the
-        results so far are written and ``report(result)`` is called from the master's
-        watchdog thread; it returns the exit code of the process, which then ends.
+        If the run is ended at once by the master's watchdog (second Ctrl-C, SIGTERM,
+        SIGHUP, ``call_timeout``), also inside an FMU call, the results so far are
+        written and ``report(result)`` is called from the master's watchdog thread; it
+        returns the exit code of the process, which then ends.
 
     Raises
     ------
@@ -199,13 +199,13 @@ def run_scenario(
         run.out_dir = staged.commit()
         if report is not None:
             return report(run)
-        return EXIT_ABORTED if result.stop.kind == "aborted" else EXIT_TIMEOUT
+        return reason_exit_code(result.stop.kind) or EXIT_TIMEOUT
 
     try:
         result = master(output.log).run(
             scenario.stop_time, progress=callback, profile=profile, sink=output, on_abort=aborted
         )
-        with _interrupts_deferred():
+        with deferred():
             run = output.finish(result)
             run.out_dir = staged.commit()
         run.fmus = labels
@@ -293,19 +293,6 @@ class RunOutput:
             self.scenario, columns, metrics, result.stop, None, result.profile, result.log,
             self.plot.stride,
         )  # fmt: skip
-
-
-@contextmanager
-def _interrupts_deferred():
-    """Ctrl-C while the files are finished waits until they are (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: None)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 def our_fmus(scenario: Scenario, fmu_dir: Path | str | None = None) -> dict[str, Path]:
@@ -437,7 +424,8 @@ def metrics_json(
     :func:`pendulum3d.cosim.metrics.compute_metrics`) and the speed.
 
     ``stop_reason`` is the kind of stop (``limit``, ``nan``, ``fmu_error``,
-    ``interrupted``, ``aborted``, ``fmu_timeout``, ``output_error``; None for a complete
+    ``interrupted``, ``aborted``, ``terminated``, ``hangup``, ``fmu_timeout``,
+    ``output_error``; None for a complete
     run) and
     ``stop_message`` says what happened.
     """

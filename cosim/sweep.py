@@ -27,8 +27,10 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from pendulum3d.cosim import signals
 from pendulum3d.cosim.scenario import ScenarioError
 from pendulum3d.cosim.study.spec import Case, Study
+from pendulum3d.cosim.study.table import INTERRUPTED
 from pendulum3d.cosim.study.worker import FmuCache, digest_of, run_case
 
 #: How long to try to reach a scheduler given by address [s].
@@ -131,7 +133,10 @@ def execute(
     ``reply`` is :func:`pendulum3d.cosim.study.worker.run_case`'s: ``status``, ``message``,
     ``metrics``, ``log``, ``run_time_s``, ``wall_time_s`` and, with ``columns``, the
     trajectories.  A case whose worker died four times (Dask's ``allowed-failures``) is
-    reported as ``error``.  Ctrl-C cancels what is left and raises KeyboardInterrupt.
+    reported as ``error``.  Ctrl-C, SIGTERM or SIGHUP (a KeyboardInterrupt,
+    :mod:`pendulum3d.cosim.signals`) reports the cases running on a worker then with
+    status ``interrupted``, cancels what is left and raises it again; leaving this
+    function closes a local cluster, whose worker processes end with it.
     """
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
@@ -165,9 +170,36 @@ def execute(
                     reply = _lost(f"{type(error).__name__}: {error}")
                 future.release()
                 on_reply(case, reply)
+        except KeyboardInterrupt as stop:
+            with signals.deferred():  # a second signal waits until this is written
+                running = _executing(client, {future.key: case for future, case in futures.items()})
+                for case in running:
+                    on_reply(case, _interrupted(signals.signal_of(stop)))
+                client.cancel(list(futures))
+            raise
         except BaseException:
             client.cancel(list(futures))
             raise
+
+
+def _executing_keys(dask_worker) -> list[str]:
+    """On a worker (``Client.run``): the keys of the tasks it is executing."""
+    return [task.key for task in dask_worker.state.executing]
+
+
+def _executing(client, cases: dict[str, Case]) -> list[Case]:
+    """The ``cases`` (by task key) that a worker is executing now, in the given order."""
+    try:
+        keys = {key for found in client.run(_executing_keys).values() for key in found}
+    except Exception:  # noqa: BLE001 - a worker gone meanwhile: its case is not running
+        keys = set()
+    return [case for key, case in cases.items() if key in keys]
+
+
+def _interrupted(signum: int) -> dict:
+    reply = _lost(f"{signals.describe(signum)} while it ran; --resume runs it again")
+    reply["status"] = INTERRUPTED
+    return reply
 
 
 def _lost(message: str) -> dict:
@@ -268,7 +300,8 @@ def run_study(
     workers, scheduler : optional
         As :func:`dask_client`.
     resume : bool
-        Continue the study in ``out_dir``: run only the cases not in its table.
+        Continue the study in ``out_dir``: run only the cases not in its table, or
+        recorded there as ``interrupted``.
     progress : bool
         Show the progress line on stderr.
     plot : bool
@@ -279,7 +312,9 @@ def run_study(
     OutputError
         ``out_dir`` cannot hold this study.
     KeyboardInterrupt
-        Ctrl-C: the table holds every case finished until then.
+        Ctrl-C, SIGTERM or SIGHUP (:class:`pendulum3d.cosim.signals.Terminated`): the
+        table holds every case finished until then, and those running then as
+        ``interrupted``.
     """
     import yaml
 
@@ -295,12 +330,12 @@ def run_study(
             else yaml.safe_dump(study.document, sort_keys=False)
         )
         (out / "study.yaml").write_text(text)  # the study as run
-        pending = [case for case in study.cases if case.id not in table.records]
+        pending = [case for case in study.cases if not table.finished(case.id)]
         bar = StudyProgress(len(pending), study.name) if progress else None
 
         def on_reply(case: Case, reply: dict) -> None:
             table.append(record_of(case, reply))
-            if bar is not None:
+            if bar is not None and reply["status"] != INTERRUPTED:  # not done
                 bar(reply["status"])
 
         try:

@@ -2,8 +2,8 @@
 
 :class:`CallRecord` is what the loop notes before each FMI call; :class:`Watchdog` is the
 thread that reads it when the loop cannot act: after a first Ctrl-C it says which call
-the loop is waiting for, after a second one (or a call longer than ``call_timeout``) it
-has the results so far written and ends the process.
+the loop is waiting for, after a second one, a SIGTERM or a SIGHUP (or a call longer than
+``call_timeout``) it has the results so far written and ends the process.
 """
 
 from __future__ import annotations
@@ -17,13 +17,14 @@ import threading
 import time as wall_clock
 
 from pendulum3d.cosim.fmi import exit_skipping_teardown
+from pendulum3d.cosim.signals import STOP_REASONS, describe, exit_code
 
 #: After a first Ctrl-C, how long the loop may take to reach its next safe point before
 #: the run says which FMU call it is waiting for [s].
 INTERRUPT_NOTICE_S = 2.0
-#: Exit codes of a run the watchdog ends (as the command line's): aborted by a second
-#: Ctrl-C (128 + SIGINT) and an FMU call beyond ``call_timeout``.
-EXIT_ABORTED, EXIT_TIMEOUT = 130, 1
+#: Exit code of a run the watchdog ends because an FMU call went beyond ``call_timeout``
+#: (as the command line's failed run; a signal's is 128 + its number).
+EXIT_TIMEOUT = 1
 
 
 class CallRecord:
@@ -59,9 +60,10 @@ class Watchdog:
 
     * a first Ctrl-C sets the flag; if the loop is still inside the same FMU call
       :data:`INTERRUPT_NOTICE_S` later, one line on stderr says which (:class:`CallRecord`);
-    * a second Ctrl-C, or one call lasting ``call_timeout``, ends the run from here:
-      ``abort`` locks the recorder and returns the run so far, ``on_abort`` writes it and
-      gives the exit code, and the process ends (:func:`exit_skipping_teardown`).
+    * a second Ctrl-C, one SIGTERM or SIGHUP, or one call lasting ``call_timeout``, ends
+      the run from here: ``abort`` locks the recorder and returns the run so far,
+      ``on_abort`` writes it and gives the exit code, and the process ends
+      (:func:`exit_skipping_teardown`).
 
     The thread holds no lock the loop waits for and wakes only on a signal or, with a
     ``call_timeout``, a few times per second.  It can act while the loop is in a native FMU
@@ -114,13 +116,18 @@ class Watchdog:
                     data = self._receive.recv(64)
                 except BlockingIOError:
                     data = b""
-                for _ in range(data.count(signal.SIGINT)):
-                    interrupts += 1
-                    self.interrupt.requested = True
-                    if interrupts == 1:
-                        first_interrupt = wall_clock.monotonic()
+                for signum in data:
+                    if signum == signal.SIGINT:
+                        interrupts += 1
+                        self.interrupt.requested = True
+                        if interrupts == 1:
+                            first_interrupt = wall_clock.monotonic()
+                    elif signum in STOP_REASONS:  # SIGTERM, SIGHUP: at once
+                        message = f"{describe(signum)}: {self.calls.describe()}"
+                        self._end(STOP_REASONS[signum], message, exit_code(signum))
                 if interrupts >= 2:
-                    self._end("aborted", f"aborted (second Ctrl-C): {self.calls.describe()}")
+                    message = f"aborted (second Ctrl-C): {self.calls.describe()}"
+                    self._end("aborted", message, exit_code(signal.SIGINT))
             now = wall_clock.monotonic()
             current = (self.calls.call, self.calls.time)
             if current != seen:
@@ -143,12 +150,14 @@ class Watchdog:
                     "fmu_timeout",
                     f"{instance}: {function} did not return within the call timeout of "
                     f"{self.call_timeout:g} s (called at t = {current[1]:.6g} s)",
+                    EXIT_TIMEOUT,
                 )
 
-    def _end(self, kind: str, message: str) -> None:
+    def _end(self, kind: str, message: str, code: int) -> None:
+        """Have the run so far written (``kind``: its stop reason) and end the process
+        with exit code ``code`` (unless ``on_abort`` gives another)."""
         if not self._state.acquire(blocking=False) or self._stopped:
             return  # the loop has finished on its own
-        code = EXIT_ABORTED if kind == "aborted" else EXIT_TIMEOUT
         try:
             result = self.abort(kind, message)
             if self.on_abort is not None:

@@ -97,9 +97,20 @@ def test_fallen_pendulum_exit_0_with_warning_and_results(tmp_path, capsys):
     assert abs(np.degrees(table[-1, 1])) > 10.0  # plant.psi past the limit
 
 
-# -- Ctrl-C ---------------------------------------------------------------------------------
-def test_ctrl_c_keeps_results_and_exits_130(tmp_path):
-    """SIGINT once the loop runs (its first ``--progress`` line): exit 130, results kept."""
+# -- Ctrl-C, SIGTERM, SIGHUP -----------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("signum", "code", "reason", "text"),
+    [
+        (signal.SIGINT, 130, "interrupted", "interrupted (Ctrl-C) at t = "),  # the next safe point
+        (signal.SIGTERM, 143, "terminated", "terminated (SIGTERM): "),  # at once
+        (signal.SIGHUP, 129, "hangup", "hangup (SIGHUP): "),
+    ],
+)
+def test_a_signal_keeps_the_results_and_exits_128_plus_it(
+    tmp_path, processes, signum, code, reason, text
+):
+    """The signal once the loop runs (its first ``--progress`` line): the rows so far in
+    the swapped-in folder, one line on stderr, 128 + the signal, no process left."""
     path = _write(tmp_path, _regulation(stop_time=1200.0))  # minutes of wall time
     out = tmp_path / "out"
     command = [sys.executable, "-m", "pendulum3d.cosim", "run", str(path), "--out", str(out)]
@@ -115,16 +126,23 @@ def test_ctrl_c_keeps_results_and_exits_130(tmp_path):
         if line.startswith("regulation/state_feedback: t = "):
             break
     assert seen and seen[-1].startswith("regulation/state_feedback: t = "), "".join(seen)
-    process.send_signal(signal.SIGINT)
+    process.send_signal(signum)
     _, error = process.communicate(timeout=120)
-    assert process.returncode == 130, error
-    assert "interrupted (Ctrl-C) at t = " in error
+    assert process.returncode == code, error
+    said = [line for line in error.splitlines() if not line.startswith("regulation/")]
+    assert len(said) == 1 and said[0].startswith(f"cosim run: error: {text}"), error
+    assert said[0].endswith("; results up to then are kept")
     metrics = json.loads((out / "metrics.json").read_text())
-    assert not metrics["completed"] and 0.0 < metrics["simulated_time_s"] < 1200.0
+    assert not metrics["completed"] and metrics["stop_reason"] == reason
+    assert 0.0 < metrics["simulated_time_s"] < 1200.0
+    assert metrics["stop_message"] in said[0]
     with open(out / "results.csv", newline="") as file:
         rows = list(csv.reader(file))
     assert len(rows) > 2 and all(len(row) == len(rows[0]) for row in rows)  # none truncated
     assert float(rows[-1][0]) <= metrics["simulated_time_s"] + 1e-9
+    assert float(rows[-1][0]) >= metrics["simulated_time_s"] - 0.01  # every 10 ms up to then
+    assert (out / MARKER).is_file() and not list(tmp_path.glob(".out.*"))  # swapped in
+    assert processes.wait_until_gone(10.0) == []
 
 
 # -- output folders ----------------------------------------------------------------------------

@@ -1,6 +1,6 @@
-"""FMUs whose doStep never returns: Ctrl-C twice and ``--call-timeout`` end the run with
-the results so far, for an FMU stuck in Python code (pythonfmu) and one stuck in native
-code (a C FMU compiled here from tests/c_fmus/stuck/)."""
+"""FMUs whose doStep never returns: Ctrl-C twice, SIGTERM, SIGHUP and ``--call-timeout``
+end the run with the results so far, for an FMU stuck in Python code (pythonfmu) and one
+stuck in native code (a C FMU compiled here from tests/c_fmus/stuck/)."""
 
 from __future__ import annotations
 
@@ -139,6 +139,28 @@ def test_second_ctrl_c_aborts_inside_the_stuck_call(tmp_path, stuck_fmu):
     assert "aborted (second Ctrl-C): controller is inside fmi2DoStep since t = 0.5 s" in error
     assert "results up to then are kept" in error
     _check_partial_results(out, "aborted")
+
+
+@pytest.mark.parametrize(
+    ("signum", "code", "reason", "name"),
+    [(signal.SIGTERM, 143, "terminated", "SIGTERM"), (signal.SIGHUP, 129, "hangup", "SIGHUP")],
+)
+def test_sigterm_and_sighup_end_the_stuck_call_at_once(
+    tmp_path, stuck_fmu, processes, signum, code, reason, name
+):
+    """As a service manager ends it: one signal, the results so far, 128 + the signal."""
+    process, out = _start(tmp_path, stuck_fmu)
+    seen: list[str] = []
+    _wait_for(process, f"stuck at t = {STUCK_AT:.3f} s", seen)
+    process.send_signal(signum)
+    error = _finish(process, seen)
+    assert process.returncode == code, error
+    line = f"cosim run: error: {reason} ({name}): controller is inside fmi2DoStep since t = 0.5 s"
+    assert [e for e in error.splitlines() if e.startswith("cosim")] == [
+        f"{line}; results up to then are kept"
+    ]
+    _check_partial_results(out, reason)
+    assert processes.left() == []
 
 
 def test_call_timeout_ends_the_run(tmp_path, stuck_fmu):

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -292,7 +293,14 @@ def _without_timings(path) -> list[dict]:
     return [{k: v for k, v in row.items() if k not in TIMINGS} for row in read_table(path)]
 
 
-def test_interrupted_and_resumed_equals_straight_through(tmp_path):
+@pytest.mark.parametrize(("signum", "code", "said"), [
+    (signal.SIGINT, 130, "interrupted (Ctrl-C)"),
+    (signal.SIGTERM, 143, "terminated (SIGTERM)"),
+])  # fmt: skip
+def test_stopped_and_resumed_equals_straight_through(tmp_path, processes, signum, code, said):
+    """Ctrl-C or SIGTERM (a service manager's) once some cases are in the table: the
+    finished ones kept, the running ones recorded as interrupted, every process of the
+    cluster gone; --resume runs the rest and the table equals a study run straight."""
     base_scenario(tmp_path, stop_time=2.0)
     path = write_study(
         tmp_path,
@@ -303,27 +311,80 @@ def test_interrupted_and_resumed_equals_straight_through(tmp_path):
             "metrics": METRICS,
         },
     )
-    straight, interrupted = tmp_path / "straight", tmp_path / "interrupted"
-    process = _sweep_process(path, interrupted)
+    straight, stopped = tmp_path / "straight", tmp_path / "stopped"
+    process = _sweep_process(path, stopped)
     deadline = time.monotonic() + 180.0
-    while time.monotonic() < deadline:  # Ctrl-C once some cases are in the table
-        if (interrupted / CSV).is_file() and len(read_table(interrupted / CSV)) >= 3:
+    while time.monotonic() < deadline:  # the signal once some cases are in the table
+        if (stopped / CSV).is_file() and len(read_table(stopped / CSV)) >= 3:
             break
         time.sleep(0.05)
-    process.send_signal(signal.SIGINT)
+    processes.left()  # the cluster's processes, counted also once their parent is gone
+    process.send_signal(signum)
     _, error = process.communicate(timeout=120)
-    assert process.returncode == 130, error
-    assert "interrupted (Ctrl-C)" in error and "--resume" in error
-    done = read_table(interrupted / CSV)
-    assert 3 <= len(done) < 12  # a valid table of what was finished
-    process = _sweep_process(path, interrupted, "--resume")
+    assert process.returncode == code, error
+    assert f"cosim sweep: {said}; the finished cases are in the table" in error
+    assert "--resume" in error
+    assert processes.wait_until_gone(30.0) == []
+    rows = read_table(stopped / CSV)
+    interrupted = [row for row in rows if row["status"] == "interrupted"]
+    assert len(interrupted) <= 2  # at most one per worker
+    message = f"{said} while it ran; --resume runs it again"
+    assert all(row["message"] == message for row in interrupted)
+    assert all(row[name] == "" for row in interrupted for name in METRICS)
+    done = len(rows) - len(interrupted)
+    assert 3 <= done < 12  # a valid table of what was finished
+    process = _sweep_process(path, stopped, "--resume")
     output, error = process.communicate(timeout=300)
     assert process.returncode == 0, error
-    assert f"{12 - len(done)} cases run, 12 in the table" in output
+    assert f"{12 - done} cases run, 12 in the table" in output
     process = _sweep_process(path, straight)
     assert process.communicate(timeout=300) and process.returncode == 0
-    assert _without_timings(interrupted / CSV) == _without_timings(straight / CSV)
+    assert _without_timings(stopped / CSV) == _without_timings(straight / CSV)
     assert len(read_table(straight / CSV)) == 12
+
+
+def _hanging_study(tmp_path, hang_fmu) -> Path:
+    """Two cases whose controller never returns from doStep (after t = 0.25 s)."""
+    (tmp_path / "Hang.fmu").write_bytes(hang_fmu.read_bytes())
+    base_scenario(tmp_path, stop_time=1.0, controller={"fmu": "Hang.fmu", "hang_at": 0.25})
+    return write_study(
+        tmp_path,
+        {"scenario": "base.yaml", "vary": {"camera.delay": [0.008, 0.016]}, "timeout_s": 600.0},
+    )
+
+
+def _wait_for_runners(processes, count: int, process) -> None:
+    """Until ``count`` runner processes (each runs a case, started by its first) exist."""
+    deadline = time.monotonic() + 180.0
+    while time.monotonic() < deadline and process.poll() is None:
+        runners = [p for p in processes.left() if "pendulum3d.cosim.study.runner" in p.cmdline()]
+        if len(runners) == count:
+            return
+        time.sleep(0.1)
+    pytest.fail(f"not {count} runners: {process.poll()} {processes.left()}")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
+def test_a_study_stopped_in_hanging_cases_leaves_no_process(tmp_path, hang_fmu, processes, signum):
+    """The cases hang inside doStep: SIGTERM records both as interrupted and ends the
+    cluster, its workers and their runners; after SIGKILL of the study the workers end
+    with it (Dask's worker processes watch their parent) and the runners with them
+    (``die_with_parent``)."""
+    out = tmp_path / "out"
+    process = _sweep_process(_hanging_study(tmp_path, hang_fmu), out)
+    _wait_for_runners(processes, 2, process)
+    time.sleep(1.0)  # the cases past t = 0.25 s, spinning
+    started = processes.left()
+    assert len(started) >= 5  # the study, two workers, two runners
+    process.send_signal(signum)
+    _, error = process.communicate(timeout=120)
+    assert process.returncode == (143 if signum == signal.SIGTERM else -signal.SIGKILL), error
+    assert processes.wait_until_gone(30.0) == []
+    rows = read_table(out / CSV)
+    if signum == signal.SIGTERM:
+        assert [row["status"] for row in rows] == ["interrupted", "interrupted"]
+    else:  # nothing finished, nothing written
+        assert rows == []
 
 
 # -- cosim compare on the same engine ------------------------------------------------------------

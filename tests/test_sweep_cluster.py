@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -14,6 +12,7 @@ import pytest
 
 from pendulum3d.cosim.study.table import CSV
 
+from .conftest import kill_tree
 from .test_sweep import METRICS, assert_rows_equal_cosim_run, base_scenario, read_table, write_study
 
 pytestmark = pytest.mark.skipif(
@@ -28,24 +27,17 @@ def free_port() -> int:
 
 
 def _start(*arguments, log) -> subprocess.Popen:
-    """A ``dask`` process in its own session, so that it can be killed with its children."""
-    return subprocess.Popen(
-        ["dask", *arguments], stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-    )
-
-
-def _kill(process: subprocess.Popen) -> None:
-    if process.poll() is None:
-        os.killpg(process.pid, signal.SIGKILL)
-    process.wait(timeout=30)
+    """A ``dask`` process (ended with its children after the test by ``processes``)."""
+    return subprocess.Popen(["dask", *arguments], stdout=log, stderr=subprocess.STDOUT)
 
 
 @pytest.fixture
 def cluster(tmp_path):
-    """A scheduler and two single-threaded workers on localhost, on free ports."""
+    """A scheduler and two single-threaded workers on localhost, on free ports; the
+    ``processes`` fixture ends them and their children after the test."""
     address = f"tcp://127.0.0.1:{free_port()}"
     log = open(tmp_path / "dask.log", "w")  # noqa: SIM115 (closed below)
-    scheduler = _start(
+    _start(
         "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
         "--dashboard-address", f"127.0.0.1:{free_port()}", log=log,
     )  # fmt: skip
@@ -55,12 +47,8 @@ def cluster(tmp_path):
 
     with Client(address, timeout=60) as client:
         client.wait_for_workers(2, timeout=120)
-    try:
-        yield address, workers
-    finally:
-        for process in [*workers, scheduler]:
-            _kill(process)
-        log.close()
+    yield address, workers
+    log.close()
 
 
 def test_a_study_survives_a_killed_worker_and_equals_cosim_run(tmp_path, cluster):
@@ -89,7 +77,7 @@ def test_a_study_survives_a_killed_worker_and_equals_cosim_run(tmp_path, cluster
             break
         time.sleep(0.05)
     assert sweep.poll() is None, sweep.communicate()
-    _kill(workers[0])  # its scheduler, worker and runner processes
+    kill_tree(workers[0].pid)  # its nanny, worker and runner processes
     output, error = sweep.communicate(timeout=600)
     assert sweep.returncode == 0, error
     assert "8 cases run, 8 in the table" in output

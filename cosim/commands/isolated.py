@@ -52,5 +52,7 @@ def main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     from pendulum3d.cosim.fmi import exit_skipping_teardown
+    from pendulum3d.cosim.signals import die_with_parent
 
+    die_with_parent()  # a killed `cosim check` leaves no smoke run behind
     exit_skipping_teardown(main(sys.argv[1:]))

@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from pendulum3d.cosim.commands import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED
+from pendulum3d.cosim.commands import EXIT_BAD_INPUT, EXIT_FAILED
 
 
 def add_parser(subparsers) -> None:
@@ -21,6 +21,7 @@ def add_parser(subparsers) -> None:
             "early with a warning (exit 0); an FMU error, a NaN or an FMU call beyond "
             "--call-timeout ends it with the results so far (exit 1); Ctrl-C stops it at the "
             "next safe point and a second Ctrl-C at once, also inside an FMU call (exit 130); "
+            "SIGTERM (exit 143) and SIGHUP (129) stop it at once, with the results so far; "
             "bad input, or results that would not fit the disk, exit 2."
         ),
     )
@@ -145,10 +146,13 @@ def _run_ssp(args) -> int:
 
 
 def exit_code(result) -> int:
-    """0 for a complete run or a fallen pendulum, 130 for Ctrl-C, 1 for a failure."""
+    """0 for a complete run or a fallen pendulum, 128 + the signal for a run a signal
+    stopped (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), 1 for a failure."""
+    from pendulum3d.cosim.signals import reason_exit_code
+
     if result.stop is None or result.metrics.get("fell"):
         return 0
-    return EXIT_INTERRUPTED if result.stop.kind in ("interrupted", "aborted") else EXIT_FAILED
+    return reason_exit_code(result.stop.kind) or EXIT_FAILED
 
 
 def _print_summary(result) -> None:

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from pathlib import Path
 
-from pendulum3d.cosim.commands import EXIT_BAD_INPUT, EXIT_INTERRUPTED
+from pendulum3d.cosim.commands import EXIT_BAD_INPUT
 
 
 def add_parser(subparsers) -> None:
@@ -21,8 +20,10 @@ def add_parser(subparsers) -> None:
             "at once to cases.csv (and cases.jsonl) in the study folder; --resume runs only "
             "the cases not yet in it. A case that hangs past its timeout or whose process "
             "dies is recorded as timeout/error and the study goes on. At the end: "
-            "summary.csv/.md, printed, and the plots. Ctrl-C stops with the table as it is "
-            "(exit 130); bad input exits 2 before anything runs. See docs/studies.md."
+            "summary.csv/.md, printed, and the plots. Ctrl-C, SIGTERM or SIGHUP stop it with the "
+            "table as it is, the running cases recorded as interrupted, and the cluster's "
+            "processes ended (exit 130, 143, 129); bad input exits 2 before anything runs. "
+            "See docs/studies.md."
         ),
     )
     parser.add_argument(
@@ -50,15 +51,13 @@ def add_parser(subparsers) -> None:
 
 
 def main(args) -> int:
+    from pendulum3d.cosim import signals
     from pendulum3d.cosim.results import OutputError
     from pendulum3d.cosim.scenario import ScenarioError
     from pendulum3d.cosim.study.spec import load_study
     from pendulum3d.cosim.sweep import run_study
 
     started = time.perf_counter()
-    # Ctrl-C stops the study as it stops `cosim run`, also in a process started with SIGINT
-    # ignored (a background job of a script), where Python raises no KeyboardInterrupt
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         if args.workers is not None and args.workers < 1:
             raise ScenarioError("command line", "--workers", args.workers, "a whole number >= 1")
@@ -79,15 +78,14 @@ def main(args) -> int:
     except (ScenarioError, OutputError) as error:
         print(f"cosim sweep: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:  # Ctrl-C, SIGTERM, SIGHUP (signals.Terminated)
+        signum = signals.signal_of(stop)
         print(
-            "cosim sweep: interrupted (Ctrl-C); the finished cases are in the table, "
-            "--resume runs the rest",
+            f"cosim sweep: {signals.describe(signum)}; the finished cases are in the table, "
+            "the running ones recorded as interrupted, --resume runs the rest",
             file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
-    finally:
-        signal.signal(signal.SIGINT, previous)
+        return signals.exit_code(signum)
     print(
         f"{study.name}: {result.ran} cases run, {len(result.records)} in the table, "
         f"in {time.perf_counter() - started:.1f} s"

@@ -69,7 +69,9 @@ def run_request(request: dict) -> dict:
 
 
 def _exit_when_orphaned(parent: int) -> None:
-    """End this process once the worker that started it is gone (killed, crashed)."""
+    """End this process once the worker that started it is gone (killed, crashed), within
+    :data:`PARENT_CHECK_S`: where :func:`pendulum3d.cosim.signals.die_with_parent` cannot
+    (not Linux), or the worker ended before the runner made that call."""
     while os.getppid() == parent:
         time.sleep(PARENT_CHECK_S)
     os._exit(1)
@@ -78,7 +80,9 @@ def _exit_when_orphaned(parent: int) -> None:
 def main(argv: list[str]) -> None:
     """Serve cases from the pipe ``argv[0]``, answer on ``argv[1]``, until the pipe closes."""
     from pendulum3d.cosim.fmi import exit_skipping_teardown
+    from pendulum3d.cosim.signals import die_with_parent
 
+    die_with_parent()  # at once when its worker ends, however (Linux; elsewhere the thread)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the client's to handle
     requests = Connection(int(argv[0]), writable=False)
     replies = Connection(int(argv[1]), readable=False)

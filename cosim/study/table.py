@@ -3,7 +3,8 @@
 Each finished case is appended to both at once and flushed to disk, so a study that is
 killed leaves valid tables of what it finished.  ``cases.csv`` has one row per case:
 ``case_id``, a column per varied and sampled key path (named as in the study file),
-``controller``, ``status`` (``ok``, ``fell``, ``timeout``, ``error``), the metrics under
+``controller``, ``status`` (``ok``, ``fell``, ``timeout``, ``error``; ``interrupted``
+for a case running when the study was stopped, until ``--resume`` runs it), the metrics under
 their metrics.json names, ``wall_time_s`` (the case's wall time on its worker) and
 ``message`` (why a run stopped).  ``cases.jsonl`` holds the same per case with the whole
 metrics.json and the case's scenario document.
@@ -25,6 +26,9 @@ JSONL = "cases.jsonl"
 #: Marks a folder a study wrote (a folder holding other files is refused).
 MARKER = ".cosim-study"
 STATUSES = ("ok", "fell", "timeout", "error")
+#: The status of a case a signal stopped while it ran (Ctrl-C, SIGTERM, SIGHUP): not a
+#: result, and not in :data:`STATUSES` (the summary's), as ``--resume`` runs it again.
+INTERRUPTED = "interrupted"
 
 
 def columns(keys: list[str], metrics: list[str]) -> list[str]:
@@ -139,6 +143,11 @@ class CaseTable:
             file.flush()
             os.fsync(file.fileno())
         self.records[record["case_id"]] = record
+
+    def finished(self, case_id: str) -> bool:
+        """Whether the case has a result in the table (not missing, not ``interrupted``)."""
+        record = self.records.get(case_id)
+        return record is not None and record["status"] != INTERRUPTED
 
     def finish(self, order: list[str]) -> None:
         """Rewrite both tables with the cases in the study's order (ids in ``order`` first)."""
