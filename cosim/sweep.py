@@ -31,7 +31,7 @@ from pendulum3d.cosim import signals
 from pendulum3d.cosim.scenario import ScenarioError
 from pendulum3d.cosim.study.spec import Case, Study
 from pendulum3d.cosim.study.table import INTERRUPTED
-from pendulum3d.cosim.study.worker import FmuCache, digest_of, run_case
+from pendulum3d.cosim.study.worker import FmuCache, digest_of, run_case, stop_cases
 
 #: How long to try to reach a scheduler given by address [s].
 SCHEDULER_TIMEOUT_S = 30.0
@@ -134,8 +134,9 @@ def execute(
     ``metrics``, ``log``, ``run_time_s``, ``wall_time_s`` and, with ``columns``, the
     trajectories.  A case whose worker died four times (Dask's ``allowed-failures``) is
     reported as ``error``.  Ctrl-C, SIGTERM or SIGHUP (a KeyboardInterrupt,
-    :mod:`pendulum3d.cosim.signals`) reports the cases running on a worker then with
-    status ``interrupted``, cancels what is left and raises it again; leaving this
+    :mod:`pendulum3d.cosim.signals`) stops the cases running on a worker then (their
+    runner processes killed, also on a cluster given by ``scheduler``) and reports them
+    with status ``interrupted``, cancels what is left and raises it again; leaving this
     function closes a local cluster, whose worker processes end with it.
     """
     from distributed import as_completed
@@ -149,7 +150,9 @@ def execute(
         client.register_plugin(FmuCache(blobs))
         futures = {}
         for case in cases:
+            key = f"case-{case.id}-{token}"
             payload = {
+                "key": key,
                 "id": case.id,
                 "document": case.document,
                 "ours": ours,
@@ -157,7 +160,6 @@ def execute(
                 "timeout_s": timeout_s,
                 "columns": columns,
             }
-            key = f"case-{case.id}-{token}"
             futures[client.submit(run_case, payload, key=key, pure=False)] = case
         try:
             for future in as_completed(futures):
@@ -172,8 +174,7 @@ def execute(
                 on_reply(case, reply)
         except KeyboardInterrupt as stop:
             with signals.deferred():  # a second signal waits until this is written
-                running = _executing(client, {future.key: case for future, case in futures.items()})
-                for case in running:
+                for case in _stop_running(client, {f.key: case for f, case in futures.items()}):
                     on_reply(case, _interrupted(signals.signal_of(stop)))
                 client.cancel(list(futures))
             raise
@@ -182,17 +183,13 @@ def execute(
             raise
 
 
-def _executing_keys(dask_worker) -> list[str]:
-    """On a worker (``Client.run``): the keys of the tasks it is executing."""
-    return [task.key for task in dask_worker.state.executing]
-
-
-def _executing(client, cases: dict[str, Case]) -> list[Case]:
-    """The ``cases`` (by task key) that a worker is executing now, in the given order."""
+def _stop_running(client, cases: dict[str, Case]) -> list[Case]:
+    """Stop those of ``cases`` (by task key) that a worker is running; them, in order."""
     try:
-        keys = {key for found in client.run(_executing_keys).values() for key in found}
-    except Exception:  # noqa: BLE001 - a worker gone meanwhile: its case is not running
-        keys = set()
+        found = client.run(stop_cases, list(cases))
+    except Exception:  # noqa: BLE001 - a worker gone meanwhile: its cases are not running
+        found = {}
+    keys = {key for stopped in found.values() for key in stopped}
     return [case for key, case in cases.items() if key in keys]
 
 

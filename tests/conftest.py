@@ -7,6 +7,7 @@ import os
 import signal
 import time
 import uuid
+from multiprocessing import resource_tracker
 from pathlib import Path
 
 import psutil
@@ -35,6 +36,13 @@ def test_fmus(tmp_path_factory) -> dict[str, Path]:
         FmuSource("SampleHold", str(TESTS / "fmus" / "sample_hold_fmu.py"), ()),
     ]
     return {spec.model_identifier: build_source(spec, out, force=True)[0] for spec in specs}
+
+
+@pytest.fixture(scope="session")
+def hang_fmu(tmp_path_factory) -> Path:
+    """tests/fmus/hang_controller_fmu.py built: a controller whose doStep hangs at hang_at."""
+    source = FmuSource("HangController", str(TESTS / "fmus" / "hang_controller_fmu.py"), ())
+    return build_source(source, tmp_path_factory.mktemp("hang-fmu"), force=True)[0]
 
 
 #: Environment variables that tag the processes of one test and of the whole session:
@@ -131,7 +139,12 @@ def processes(monkeypatch) -> Processes:
 
 def pytest_configure(config):
     """Tag the session's processes; a SIGTERM to pytest (a CI timeout) kills them first
-    (not under mutmut, which runs pytest inside its own process)."""
+    (not under mutmut, which runs pytest inside its own process).
+
+    multiprocessing's resource tracker, which serves this process for the whole session
+    (a Dask cluster started in a test uses it), starts here, untagged: the test that
+    started it first would kill it when it ends."""
+    resource_tracker.ensure_running()
     tag = os.environ.setdefault(SESSION_TAG, uuid.uuid4().hex)
     if "MUTANT_UNDER_TEST" in os.environ:
         return

@@ -15,14 +15,12 @@ import pytest
 import yaml
 from scipy import stats
 
-from pendulum3d.cosim.build import build_source
 from pendulum3d.cosim.cli import main
 from pendulum3d.cosim.results import OutputError
 from pendulum3d.cosim.study import spec
 from pendulum3d.cosim.study.table import CSV, JSONL, CaseTable, columns
-from pendulum3d.fmus.catalogue import FmuSource
 
-from .conftest import SCENARIOS, TESTS
+from .conftest import SCENARIOS
 
 #: Columns that are timings, not results.
 TIMINGS = ("wall_time_s",)
@@ -215,13 +213,6 @@ def test_a_folder_with_other_files_is_refused(tmp_path):
 
 
 # -- running -----------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def hang_fmu(tmp_path_factory):
-    """tests/fmus/hang_controller_fmu.py built: a controller whose doStep hangs at hang_at."""
-    source = FmuSource("HangController", str(TESTS / "fmus" / "hang_controller_fmu.py"), ())
-    return build_source(source, tmp_path_factory.mktemp("hang-fmu"), force=True)[0]
-
-
 METRICS = ["fell", "fall_time_s", "max_abs_psi_deg", "rms_psi_window_deg", "max_abs_V_x"]
 
 
@@ -408,3 +399,25 @@ def test_compare_on_the_engine_gives_what_run_scenario_gives(tmp_path):
             "fell": alone.metrics["fell"],
             **comparison_metrics(alone.columns, window),
         }
+
+
+def test_compare_on_sigterm_ends_its_workers_and_writes_nothing(tmp_path, hang_fmu, processes):
+    """Both controllers' runs hang inside doStep: SIGTERM ends the comparison (143) with
+    its cluster, workers and runners, and leaves no half-written output folder."""
+    (tmp_path / "Hang.fmu").write_bytes(hang_fmu.read_bytes())
+    path = base_scenario(tmp_path, stop_time=1.0, controller={"fmu": "Hang.fmu", "hang_at": 0.25})
+    out = tmp_path / "compared"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "pendulum3d.cosim", "compare", path, "--out", str(out)]
+        + ["--controllers", "pid,mrac", "--jobs", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _wait_for_runners(processes, 2, process)
+    process.send_signal(signal.SIGTERM)
+    _, error = process.communicate(timeout=120)
+    assert process.returncode == 143, error
+    assert error.strip().splitlines()[-1] == "cosim: terminated (SIGTERM)"
+    assert processes.wait_until_gone(30.0) == []
+    assert not out.exists() and not list(tmp_path.glob(".compared.*"))

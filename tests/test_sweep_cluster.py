@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -13,7 +14,15 @@ import pytest
 from pendulum3d.cosim.study.table import CSV
 
 from .conftest import kill_tree
-from .test_sweep import METRICS, assert_rows_equal_cosim_run, base_scenario, read_table, write_study
+from .test_sweep import (
+    METRICS,
+    _hanging_study,
+    _wait_for_runners,
+    assert_rows_equal_cosim_run,
+    base_scenario,
+    read_table,
+    write_study,
+)
 
 pytestmark = pytest.mark.skipif(
     shutil.which("dask") is None, reason="the dask command line (distributed) is not installed"
@@ -89,3 +98,33 @@ def test_a_study_survives_a_killed_worker_and_equals_cosim_run(tmp_path, cluster
     ]
     assert all(r["status"] in ("ok", "fell") for r in rows)
     assert_rows_equal_cosim_run(out, tmp_path, METRICS)
+
+
+def test_sigterm_stops_the_running_cases_on_a_cluster_that_is_not_ours(
+    tmp_path, cluster, hang_fmu, processes
+):
+    """Dask never interrupts a running task: the stopped study kills the runners of its
+    cases itself (``stop_cases``); the cluster's scheduler and workers run on."""
+    address, workers = cluster
+    out = tmp_path / "out"
+    sweep = subprocess.Popen(
+        [sys.executable, "-m", "pendulum3d.cosim", "sweep", str(_hanging_study(tmp_path, hang_fmu))]
+        + ["--out", str(out), "--scheduler", address, "--no-plot"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _wait_for_runners(processes, 2, sweep)
+    sweep.send_signal(signal.SIGTERM)
+    _, error = sweep.communicate(timeout=120)
+    assert sweep.returncode == 143, error
+    assert [row["status"] for row in read_table(out / CSV)] == ["interrupted", "interrupted"]
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and _runners(processes):
+        time.sleep(0.2)
+    assert _runners(processes) == []
+    assert all(worker.poll() is None for worker in workers)  # the cluster is not ours
+
+
+def _runners(processes) -> list:
+    return [p for p in processes.left() if "pendulum3d.cosim.study.runner" in p.cmdline()]

@@ -174,6 +174,10 @@ class Runner:
 #: Each worker thread's runner, started by its first case (one thread per worker process
 #: on our local cluster; a worker with more threads runs one case per thread and runner).
 _RUNNERS = threading.local()
+#: The cases this worker is running, by task key: their runner (None while it starts).
+_RUNNING: dict[str, Runner | None] = {}
+#: Keys of cases stopped (:func:`stop_cases`) before their runner had started.
+_STOPPED: set[str] = set()
 
 
 def run_case(payload: dict) -> dict:
@@ -182,18 +186,21 @@ def run_case(payload: dict) -> dict:
     Parameters
     ----------
     payload : dict
-        ``id``; ``document`` (the case's scenario); ``ours`` (model identifier ->
-        digest); ``foreign`` (instance -> digest of its ``fmu:``); ``timeout_s``;
-        ``columns`` (whether to return the trajectories).
+        ``key`` (the task's); ``id``; ``document`` (the case's scenario); ``ours`` (model
+        identifier -> digest); ``foreign`` (instance -> digest of its ``fmu:``);
+        ``timeout_s``; ``columns`` (whether to return the trajectories).
 
     Returns
     -------
     dict
         The runner's reply (:func:`pendulum3d.cosim.study.runner.run_request`) with
-        ``status`` ``timeout`` or ``error`` if the case hung or its process died, and
-        ``wall_time_s``, the case's wall time on the worker.
+        ``status`` ``timeout`` or ``error`` if the case hung or its process died (or was
+        killed by :func:`stop_cases`), and ``wall_time_s``, the case's wall time on the
+        worker.
     """
     started = time.perf_counter()
+    key = payload["key"]
+    _RUNNING[key] = None
     document = dict(payload["document"])
     for instance, digest in payload["foreign"].items():
         document[instance] = {**document[instance], "fmu": str(_blob(digest))}
@@ -205,6 +212,9 @@ def run_case(payload: dict) -> dict:
     try:
         if getattr(_RUNNERS, "runner", None) is None:
             _RUNNERS.runner = Runner()
+        _RUNNING[key] = _RUNNERS.runner
+        if key in _STOPPED:
+            raise RunnerDiedError("stopped before it ran")
         reply = _RUNNERS.runner.run(request, payload["timeout_s"])
     except CaseTimeoutError as error:
         _RUNNERS.runner = None
@@ -212,8 +222,24 @@ def run_case(payload: dict) -> dict:
     except RunnerDiedError as error:
         _RUNNERS.runner = None
         reply = _failure("error", str(error))
+    finally:
+        _RUNNING.pop(key, None)
+        _STOPPED.discard(key)
     reply["wall_time_s"] = time.perf_counter() - started
     return reply
+
+
+def stop_cases(keys: list[str]) -> list[str]:
+    """On a worker (``Client.run``, from a study that was stopped): kill the runners of
+    the cases among ``keys`` that it is running, so that none runs on; their keys."""
+    stopped = [key for key in keys if key in _RUNNING]
+    for key in stopped:
+        runner = _RUNNING.get(key)
+        if runner is None:  # still starting: refused once it has started
+            _STOPPED.add(key)
+        elif runner.process.poll() is None:
+            os.killpg(runner.process.pid, signal.SIGKILL)  # its case ends as RunnerDiedError
+    return stopped
 
 
 def _failure(status: str, message: str) -> dict:
