@@ -148,7 +148,7 @@ def run_scenario(
     if not scenario.default_loop:
         return run_system(
             scenario, out_dir=out_dir, fmu_dir=fmu_dir, progress=progress, profile=profile,
-            write=write,
+            write=write, report=report,
         )  # fmt: skip
     info = CONTROLLERS[scenario.controller_id]
     if info.problem != scenario.problem:
@@ -197,9 +197,7 @@ def run_scenario(
         """From the watchdog: write what was recorded, swap it in, report."""
         run = output.finish(result, plot=False)
         run.out_dir = staged.commit()
-        if report is not None:
-            return report(run)
-        return reason_exit_code(result.stop.kind) or EXIT_TIMEOUT
+        return _reported(run, report)
 
     try:
         result = master(output.log).run(
@@ -325,11 +323,14 @@ def run_system(
     instances=None,
     connections=None,
     start_time: float = 0.0,
+    report: Callable[[RunResult], int] | None = None,
 ) -> RunResult:
     """Run a system that is not the loop (``system.loop: none``, an SSP file).
 
     No closed-loop metrics and no plots: the metrics are the run's (stop, speed) and the
     FMUs that ran.  ``instances`` and ``connections`` default to the scenario's system.
+    The rows stay in memory and are written at the end, also when the master's watchdog
+    ends the run (then ``report`` as for :func:`run_scenario`).
     """
     if instances is None:
         instances, connections = assemble({}, our_fmus(scenario, fmu_dir), scenario.system)
@@ -343,8 +344,24 @@ def run_system(
     )
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
     result = master.run(
-        scenario.stop_time, start_time=start_time, progress=callback, profile=profile
-    )
+        scenario.stop_time, start_time=start_time, progress=callback, profile=profile,
+        on_abort=lambda result: _reported(
+            _system_result(scenario, instances, result, write, out_dir), report
+        ),
+    )  # fmt: skip
+    return _system_result(scenario, instances, result, write, out_dir)
+
+
+def _reported(run: RunResult, report: Callable[[RunResult], int] | None) -> int:
+    """The exit code of a run the master's watchdog ended, written: ``report``'s, or that
+    of its stop (128 + the signal, or 1 for an FMI call beyond ``call_timeout``)."""
+    if report is not None:
+        return report(run)
+    return reason_exit_code(run.stop.kind) or EXIT_TIMEOUT
+
+
+def _system_result(scenario, instances, result: MasterResult, write, out_dir) -> RunResult:
+    """:func:`run_system`'s metrics and files of the master's ``result``."""
     stop, wall_time = result.stop, result.wall_time_s
     simulated = result.steps * scenario.step
     metrics = {
@@ -489,6 +506,8 @@ class ProgressBar:
         self.stream.flush()
 
     def close(self) -> None:
+        """End the bar's line (once)."""
         if self.shown:
+            self.shown = False
             self.stream.write("\n")
             self.stream.flush()

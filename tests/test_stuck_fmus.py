@@ -202,3 +202,34 @@ def test_bad_call_timeout_is_one_line_exit_2(tmp_path, capsys, value):
     assert "\n" not in error and f"{path}: call_timeout: {value!r} is not allowed: " in error
     assert main(["run", str(SCENARIOS / "regulation.yaml"), "--call-timeout", "0"]) == 2
     assert "--call-timeout: 0.0 is not allowed: a number > 0" in capsys.readouterr().err
+
+
+def test_sigterm_writes_a_system_run_that_keeps_its_rows_in_memory(tmp_path, stuck_native):
+    """``system.loop: none`` (as an SSP file's run): the rows so far written by the
+    watchdog too, with the summary and exit 143."""
+    document = {
+        "name": "alone",
+        "stop_time": 1000.0,
+        "output_interval": 0.01,
+        "system": {"loop": "none", "instances": {"controller": {"fmu": str(stuck_native)}}},
+    }
+    path = tmp_path / "alone.yaml"
+    path.write_text(yaml.safe_dump(document))
+    out = tmp_path / "out"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "pendulum3d.cosim", "run", str(path), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    seen: list[str] = []
+    _wait_for(process, f"stuck at t = {STUCK_AT:.3f} s", seen)
+    process.send_signal(signal.SIGTERM)
+    output, error = process.communicate(timeout=PROCESS_TIMEOUT)
+    assert process.returncode == 143, error
+    assert "terminated (SIGTERM): controller is inside fmi2DoStep since t = 0.5 s" in error
+    assert f"results in {out}/" in output
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["stop_reason"] == "terminated" and metrics["steps"] == 500
+    table = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(table[:, 0], 0.01 * np.arange(ROWS), atol=1e-12)

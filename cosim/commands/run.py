@@ -95,12 +95,7 @@ def main(args) -> int:
         print(f"cosim run: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     bar = ProgressBar(f"{scenario.name}/{scenario.controller_id}", lines=args.progress)
-
-    def report(result) -> int:
-        bar.close()
-        _print_summary(result)
-        return exit_code(result)
-
+    report = _reporter(bar)
     try:
         result = run_scenario(
             scenario,
@@ -136,13 +131,25 @@ def _run_ssp(args) -> int:
         print(f"cosim run: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     bar = ProgressBar(system.scenario.name)
+    report = _reporter(bar)
     with system:
         try:
-            result = system.run(out_dir=args.out, progress=bar, profile=args.profile)
+            result = system.run(out_dir=args.out, progress=bar, profile=args.profile, report=report)
         finally:
             bar.close()
-    _print_summary(result)
-    return exit_code(result)
+    return report(result)
+
+
+def _reporter(bar):
+    """``report(result)``: the progress bar closed, the summary printed, the exit code; at
+    the end of a run, or from the master's watchdog when it ends one at once."""
+
+    def report(result) -> int:
+        bar.close()
+        _print_summary(result)
+        return exit_code(result)
+
+    return report
 
 
 def exit_code(result) -> int:
