@@ -5,18 +5,16 @@ With ``write=True`` the recorded rows stream into the result files of a staging 
 (:class:`pendulum3d.cosim.metrics.RunMetrics`) and the plots come from a bounded,
 evenly decimated copy, so memory does not grow with the stop time.  The staging folder
 is swapped in when the run ends, however it ends: complete, stopped early, or aborted
-inside an FMU call by the master's watchdog.
+inside an FMU call by the master's watchdog (a second Ctrl-C, SIGTERM, SIGHUP, a call
+beyond ``call_timeout``).
 """
 
 from __future__ import annotations
 
 import math
-import signal
 import sys
-import threading
 import time as wall_clock
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,8 +32,9 @@ from pendulum3d.cosim.metrics import (
     metrics_of_blocks,
 )
 from pendulum3d.cosim.scenario import Scenario, load_scenario
+from pendulum3d.cosim.signals import deferred, reason_exit_code
 from pendulum3d.cosim.system import assemble, column_order, fall_limits
-from pendulum3d.cosim.watchdog import EXIT_ABORTED, EXIT_TIMEOUT
+from pendulum3d.cosim.watchdog import EXIT_TIMEOUT
 
 #: The columns the metrics read.
 METRIC_COLUMNS = (
@@ -126,9 +125,10 @@ def run_scenario(
         Wall-clock limit of one FMI call [s] (as ``--call-timeout``; overrides the
         scenario's ``call_timeout``).
     report : callable, optional
-        If the run is aborted inside an FMU call (second Ctrl-C, ``call_timeout``), the
-        results so far are written and ``report(result)`` is called from the master's
-        watchdog thread; it returns the exit code of the process, which then ends.
+        If the run is ended at once by the master's watchdog (second Ctrl-C, SIGTERM,
+        SIGHUP, ``call_timeout``), also inside an FMU call, the results so far are
+        written and ``report(result)`` is called from the master's watchdog thread; it
+        returns the exit code of the process, which then ends.
 
     Raises
     ------
@@ -199,15 +199,13 @@ def run_scenario(
         """From the watchdog: write what was recorded, swap it in, report."""
         run = output.finish(result, plot=False)
         run.out_dir = staged.commit()
-        if report is not None:
-            return report(run)
-        return EXIT_ABORTED if result.stop.kind == "aborted" else EXIT_TIMEOUT
+        return _reported(run, report)
 
     try:
         result = master(output.log).run(
             scenario.stop_time, progress=callback, profile=profile, sink=output, on_abort=aborted
         )
-        with _interrupts_deferred():
+        with deferred():
             run = output.finish(result)
             run.out_dir = staged.commit()
         run.fmus = labels
@@ -297,19 +295,6 @@ class RunOutput:
         )  # fmt: skip
 
 
-@contextmanager
-def _interrupts_deferred():
-    """Ctrl-C while the files are finished waits until they are (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: None)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def our_fmus(scenario: Scenario, fmu_dir: Path | str | None = None) -> dict[str, Path]:
     """Our FMUs the scenario uses, built into ``fmu_dir`` if missing or stale."""
     components = list(scenario.components.values())
@@ -347,8 +332,8 @@ def run_system(
     No closed-loop metrics and no plots: the metrics are the run's (stop, speed) and the
     FMUs that ran.  ``instances`` and ``connections`` default to the scenario's system.
     Written: results.csv and results.mat (String outputs included), metrics.json,
-    scenario.yaml and fmu.log (empty when no FMU logged), also when the run is aborted
-    inside an FMU call (``call_timeout``; ``report`` as for :func:`run_scenario`).
+    scenario.yaml and fmu.log (empty when no FMU logged), also when the master's watchdog
+    ends the run (a signal, ``call_timeout``; ``report`` as for :func:`run_scenario`).
     """
     from pendulum3d.cosim.results import LogFile, StagedFolder, write_csv, write_mat, write_metadata
 
@@ -405,10 +390,7 @@ def run_system(
 
     def aborted(result: MasterResult) -> int:
         """From the watchdog: write what was recorded, swap it in, report."""
-        run = finish(result)
-        if report is not None:
-            return report(run)
-        return EXIT_ABORTED if result.stop.kind == "aborted" else EXIT_TIMEOUT
+        return _reported(finish(result), report)
 
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
     try:
@@ -422,6 +404,14 @@ def run_system(
             log.close()
             staged.discard()
         raise
+
+
+def _reported(run: RunResult, report: Callable[[RunResult], int] | None) -> int:
+    """The exit code of a run the master's watchdog ended, written: ``report``'s, or that
+    of its stop (128 + the signal, or 1 for an FMI call beyond ``call_timeout``)."""
+    if report is not None:
+        return report(run)
+    return reason_exit_code(run.stop.kind) or EXIT_TIMEOUT
 
 
 def ended_as_meant(stop: StopInfo | None) -> bool:
@@ -480,7 +470,8 @@ def metrics_json(
 
     ``stop_reason`` is the kind of stop (``limit``, ``nan``, ``fmu_error``,
     ``fmu_terminated`` (an FMU asked to end: a complete run), ``interrupted``,
-    ``aborted``, ``fmu_timeout``, ``output_error``; None for a complete run) and
+    ``aborted``, ``terminated``, ``hangup``, ``fmu_timeout``, ``output_error``; None for a
+    complete run) and
     ``stop_message`` says what happened.
     """
     fell = stop is not None and stop.kind == "limit"
@@ -545,6 +536,8 @@ class ProgressBar:
         self.stream.flush()
 
     def close(self) -> None:
+        """End the bar's line (once)."""
         if self.shown:
+            self.shown = False
             self.stream.write("\n")
             self.stream.flush()

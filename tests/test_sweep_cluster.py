@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 import signal
 import socket
@@ -14,7 +13,16 @@ import pytest
 
 from pendulum3d.cosim.study.table import CSV
 
-from .test_sweep import METRICS, assert_rows_equal_cosim_run, base_scenario, read_table, write_study
+from .conftest import kill_tree
+from .test_sweep import (
+    METRICS,
+    _hanging_study,
+    _wait_for_runners,
+    assert_rows_equal_cosim_run,
+    base_scenario,
+    read_table,
+    write_study,
+)
 
 pytestmark = pytest.mark.skipif(
     shutil.which("dask") is None, reason="the dask command line (distributed) is not installed"
@@ -28,24 +36,17 @@ def free_port() -> int:
 
 
 def _start(*arguments, log) -> subprocess.Popen:
-    """A ``dask`` process in its own session, so that it can be killed with its children."""
-    return subprocess.Popen(
-        ["dask", *arguments], stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-    )
-
-
-def _kill(process: subprocess.Popen) -> None:
-    if process.poll() is None:
-        os.killpg(process.pid, signal.SIGKILL)
-    process.wait(timeout=30)
+    """A ``dask`` process (ended with its children after the test by ``processes``)."""
+    return subprocess.Popen(["dask", *arguments], stdout=log, stderr=subprocess.STDOUT)
 
 
 @pytest.fixture
 def cluster(tmp_path):
-    """A scheduler and two single-threaded workers on localhost, on free ports."""
+    """A scheduler and two single-threaded workers on localhost, on free ports; the
+    ``processes`` fixture ends them and their children after the test."""
     address = f"tcp://127.0.0.1:{free_port()}"
     log = open(tmp_path / "dask.log", "w")  # noqa: SIM115 (closed below)
-    scheduler = _start(
+    _start(
         "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
         "--dashboard-address", f"127.0.0.1:{free_port()}", log=log,
     )  # fmt: skip
@@ -55,12 +56,8 @@ def cluster(tmp_path):
 
     with Client(address, timeout=60) as client:
         client.wait_for_workers(2, timeout=120)
-    try:
-        yield address, workers
-    finally:
-        for process in [*workers, scheduler]:
-            _kill(process)
-        log.close()
+    yield address, workers
+    log.close()
 
 
 def test_a_study_survives_a_killed_worker_and_equals_cosim_run(tmp_path, cluster):
@@ -89,7 +86,7 @@ def test_a_study_survives_a_killed_worker_and_equals_cosim_run(tmp_path, cluster
             break
         time.sleep(0.05)
     assert sweep.poll() is None, sweep.communicate()
-    _kill(workers[0])  # its scheduler, worker and runner processes
+    kill_tree(workers[0].pid)  # its nanny, worker and runner processes
     output, error = sweep.communicate(timeout=600)
     assert sweep.returncode == 0, error
     assert "8 cases run, 8 in the table" in output
@@ -101,3 +98,33 @@ def test_a_study_survives_a_killed_worker_and_equals_cosim_run(tmp_path, cluster
     ]
     assert all(r["status"] in ("ok", "fell") for r in rows)
     assert_rows_equal_cosim_run(out, tmp_path, METRICS)
+
+
+def test_sigterm_stops_the_running_cases_on_a_cluster_that_is_not_ours(
+    tmp_path, cluster, hang_fmu, processes
+):
+    """Dask never interrupts a running task: the stopped study kills the runners of its
+    cases itself (``stop_cases``); the cluster's scheduler and workers run on."""
+    address, workers = cluster
+    out = tmp_path / "out"
+    sweep = subprocess.Popen(
+        [sys.executable, "-m", "pendulum3d.cosim", "sweep", str(_hanging_study(tmp_path, hang_fmu))]
+        + ["--out", str(out), "--scheduler", address, "--no-plot"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _wait_for_runners(processes, 2, sweep)
+    sweep.send_signal(signal.SIGTERM)
+    _, error = sweep.communicate(timeout=120)
+    assert sweep.returncode == 143, error
+    assert [row["status"] for row in read_table(out / CSV)] == ["interrupted", "interrupted"]
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and _runners(processes):
+        time.sleep(0.2)
+    assert _runners(processes) == []
+    assert all(worker.poll() is None for worker in workers)  # the cluster is not ours
+
+
+def _runners(processes) -> list:
+    return [p for p in processes.left() if "pendulum3d.cosim.study.runner" in p.cmdline()]

@@ -51,4 +51,7 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
+    from pendulum3d.cosim.signals import die_with_parent
+
+    die_with_parent()  # a killed `cosim check` leaves no smoke run behind
     sys.exit(main(sys.argv[1:]))

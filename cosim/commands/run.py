@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from pendulum3d.cosim.commands import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED
+from pendulum3d.cosim.commands import EXIT_BAD_INPUT, EXIT_FAILED
 
 
 def add_parser(subparsers) -> None:
@@ -21,6 +21,7 @@ def add_parser(subparsers) -> None:
             "early with a warning (exit 0); an FMU error, a NaN or an FMU call beyond "
             "--call-timeout ends it with the results so far (exit 1); Ctrl-C stops it at the "
             "next safe point and a second Ctrl-C at once, also inside an FMU call (exit 130); "
+            "SIGTERM (exit 143) and SIGHUP (129) stop it at once, with the results so far; "
             "bad input, or results that would not fit the disk, exit 2."
         ),
     )
@@ -110,17 +111,7 @@ def main(args) -> int:
         print(f"cosim run: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     bar = ProgressBar(f"{scenario.name}/{scenario.controller_id}", lines=args.progress)
-
-    def report(result) -> int:
-        bar.close()
-        _print_summary(result)
-        code = exit_code(result)
-        if args.animate and code == 0 and result.out_dir is not None:
-            from pendulum3d.cosim.commands.animate import animate_results
-
-            animate_results(result.out_dir)
-        return code
-
+    report = _reporter(bar, animate=args.animate)
     try:
         result = run_scenario(
             scenario,
@@ -164,11 +155,7 @@ def _run_ssp(args) -> int:
         system.scenario.document["call_timeout"] = args.call_timeout
     bar = ProgressBar(system.scenario.name, lines=args.progress)
 
-    def report(result) -> int:
-        bar.close()
-        _print_summary(result)
-        return exit_code(result)
-
+    report = _reporter(bar)
     with system:
         try:
             result = system.run(out_dir=args.out, progress=bar, profile=args.profile, report=report)
@@ -185,12 +172,33 @@ def _check_call_timeout(value: float | None) -> None:
         raise ScenarioError("command line", "--call-timeout", value, "a number > 0")
 
 
+def _reporter(bar, animate: bool = False):
+    """``report(result)``: the progress bar closed, the summary printed, the animation
+    written (``--animate``, after a run that completed or fell), the exit code; at the end
+    of a run, or from the master's watchdog when it ends one at once."""
+
+    def report(result) -> int:
+        bar.close()
+        _print_summary(result)
+        code = exit_code(result)
+        if animate and code == 0 and result.out_dir is not None:
+            from pendulum3d.cosim.commands.animate import animate_results
+
+            animate_results(result.out_dir)
+        return code
+
+    return report
+
+
 def exit_code(result) -> int:
-    """0 for a complete run, one an FMU asked to end, or a fallen pendulum; 130 for
-    Ctrl-C, 1 for a failure."""
+    """0 for a complete run, one an FMU asked to end, or a fallen pendulum; 128 + the
+    signal for a run a signal stopped (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), 1 for a
+    failure."""
+    from pendulum3d.cosim.signals import reason_exit_code
+
     if result.metrics["completed"] or result.metrics.get("fell"):
         return 0
-    return EXIT_INTERRUPTED if result.stop.kind in ("interrupted", "aborted") else EXIT_FAILED
+    return reason_exit_code(result.stop.kind) or EXIT_FAILED
 
 
 def _print_summary(result) -> None:
