@@ -5,7 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
+from pythonfmu.enums import Fmi2Status
+
 from pendulum3d.fmus.glue import ModelSlave, ParametersFrom, Variable
+from pendulum3d.plant.drives import DRIVES, DriveParameters, make_plant
 from pendulum3d.plant.model import MAX_INCLINATION, STATE_NAMES, PendulumModel, PendulumParameters
 
 _DEFAULT = PendulumParameters()
@@ -26,6 +29,9 @@ _STATES = (
 
 
 _parameter = ParametersFrom(_DEFAULT)
+_drive = ParametersFrom(DriveParameters())
+#: Smallest value of the drive's positive parameters: 0 and below are refused.
+_POSITIVE = 1e-12
 
 
 class Pendulum3D(ModelSlave):
@@ -80,15 +86,74 @@ class Pendulum3D(ModelSlave):
         _parameter(
             "b_vartheta", "N.m.s/rad", "viscous pivot friction, vartheta (6.2)", minimum=0.0
         ),
+        # The carts' drive (6.2), docs/drives.md: parameters, outputs.
+        _drive(
+            "drive",
+            "",
+            "the carts' drive: (3.37)/(3.38), stepping or servo motor (6.2)",
+            choices=DRIVES,
+        ),  # fmt: skip
+        _drive("lead", "m", "ball-screw lead, cart travel per revolution", minimum=_POSITIVE),
+        _drive("steps_per_revolution", "1", "stepper: full steps per revolution", minimum=1.0),
+        _drive("microsteps", "1", "stepper: microsteps per full step", minimum=1.0),
+        _drive(
+            "f_step", "Hz", "stepper: natural frequency of one step's response", minimum=_POSITIVE
+        ),  # fmt: skip
+        _drive(
+            "zeta_step",
+            "1",
+            "stepper: damping ratio of one step's response",
+            minimum=_POSITIVE,
+            maximum=0.999,
+        ),  # fmt: skip
+        _drive(
+            "pullout_rate",
+            "1/s",
+            "stepper: pull-out rate, full steps per second",
+            minimum=_POSITIVE,
+        ),  # fmt: skip
+        _drive("R_motor", "Ohm", "servo: armature resistance", minimum=_POSITIVE),
+        _drive("L_motor", "H", "servo: armature inductance", minimum=_POSITIVE),
+        _drive("k_motor", "N.m/A", "servo: torque (= back-EMF) constant", minimum=_POSITIVE),
+        _drive(
+            "J_drive",
+            "kg.m2",
+            "servo: rotor, screw and cart inertia at the shaft",
+            minimum=_POSITIVE,
+        ),  # fmt: skip
+        _drive("B_drive", "N.m.s/rad", "servo: viscous friction at the shaft", minimum=0.0),
+        _drive("I_max", "A", "servo: current limit", minimum=_POSITIVE),
+        _drive("U_max", "V", "servo: voltage limit", minimum=_POSITIVE),
+        _drive(
+            "omega_current", "rad/s", "servo: bandwidth of the current loop", minimum=_POSITIVE
+        ),  # fmt: skip
+        _drive(
+            "drive_substep",
+            "s",
+            "largest RK4 substep of stepper and servo",
+            minimum=1e-7,
+            maximum=0.001,
+        ),  # fmt: skip
+        Variable("x_motor", "output", 0.0, "m", "cart x as the motor counts it (drive)"),
+        Variable("y_motor", "output", 0.0, "m", "cart y as the motor counts it (drive)"),
+        Variable("lost_steps", "output", 0.0, "1", "steps the steppers lost, both axes"),
+        Variable("i_x", "output", 0.0, "A", "servo motor current, x (0: other drives)"),
+        Variable("i_y", "output", 0.0, "A", "servo motor current, y (0: other drives)"),
     )
 
     def exit_initialization_mode(self):
         parameters = PendulumParameters(
             **{field.name: getattr(self, field.name) for field in fields(PendulumParameters)}
         )
+        drive = DriveParameters(
+            **{field.name: getattr(self, field.name) for field in fields(DriveParameters)}
+        )
         initial = [getattr(self, f"{name}_0") for name in STATE_NAMES]
-        self.model = PendulumModel(parameters, initial)
+        self.model = make_plant(parameters, drive, initial)
         self._step = self.model.step  # bound once: do_step runs every 1 ms
+        if not isinstance(self.model, PendulumModel):
+            self._publish = self._publish_drive
+        self._reported_loss = False
         self._publish()
 
     def _publish(self) -> None:
@@ -103,6 +168,43 @@ class Pendulum3D(ModelSlave):
             self.y_dot,
         ) = self.model.state
         self.ball_X, self.ball_Y, self.ball_Z = self.model.ball_position()
+        self.x_motor, self.y_motor = self.x, self.y
+
+    def _publish_drive(self) -> None:
+        """The states and the drive's outputs of a stepper or servo plant."""
+        model = self.model
+        (
+            self.psi,
+            self.psi_dot,
+            self.x,
+            self.x_dot,
+            self.vartheta,
+            self.vartheta_dot,
+            self.y,
+            self.y_dot,
+        ) = model.state
+        self.ball_X, self.ball_Y, self.ball_Z = model.ball_position()
+        self.x_motor, self.y_motor = model.counted_position()
+        self.i_x, self.i_y = model.currents()
+        lost = model.lost_steps
+        if lost and not self._reported_loss:
+            self._reported_loss = True
+            self.log(
+                f"the stepper lost steps from t = {model.elapsed:.4g} s: commanded faster "
+                f"than the pull-out rate {self.pullout_rate:g} full steps/s",
+                Fmi2Status.warning,
+            )
+        self.lost_steps = float(lost)
+
+    def terminate(self) -> None:
+        lost = getattr(self.model, "lost_steps", 0) if hasattr(self, "model") else 0
+        if lost:
+            self.log(
+                f"the stepper lost {lost} steps (pull-out rate {self.pullout_rate:g} full "
+                f"steps/s): the drive could not follow the command",
+                Fmi2Status.warning,
+            )
+        super().terminate()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         self._step(self.V_x, self.V_y, step_size)
