@@ -17,6 +17,10 @@ import numpy as np
 DEG = 180.0 / math.pi
 #: Length of the "last seconds" window used for regulation runs [s].
 REGULATION_WINDOW = 5.0
+#: Cut-off [Hz] of the high-pass that gives the angles' high-frequency part in the window,
+#: a fourth-order Butterworth run causally from the first row (a stepper's jerks, 6.2).
+HIGH_PASS_CUTOFF = 10.0
+HIGH_PASS_ORDER = 4
 
 
 def default_window_start(stop_time: float, problem: str) -> float:
@@ -110,6 +114,10 @@ class RunMetrics:
         Camera inclinations of the plant [rad]: angle metrics are taken from gravity.
     has_camera : bool
         Whether the rows hold ``camera.psi`` and ``camera.vartheta``.
+    interval : float, optional
+        The rows' spacing [s] (the scenario's ``output_interval``): with it, the angles'
+        part above :data:`HIGH_PASS_CUTOFF` and the cart's jerk (third differences of x, y)
+        in the window; without it (or rows too sparse for the cut-off) those are None.
     """
 
     _WHOLE = ("distance", "measurement_psi", "measurement_vartheta")
@@ -123,9 +131,23 @@ class RunMetrics:
         theta: float = 0.0,
         gamma: float = 0.0,
         has_camera: bool = True,
+        interval: float | None = None,
     ):
         self.rows, self.window_start = rows, float(window_start)
         self.theta, self.gamma, self.has_camera = theta, gamma, has_camera
+        self.interval = interval
+        self.high_pass = None  # second-order sections, and their states per angle
+        if interval is not None and 2.0 * HIGH_PASS_CUTOFF * interval < 1.0:
+            from scipy.signal import butter
+
+            self.high_pass = butter(
+                HIGH_PASS_ORDER, HIGH_PASS_CUTOFF, "highpass", fs=1.0 / interval, output="sos"
+            )
+            self.high_pass_states = {
+                name: np.zeros((self.high_pass.shape[0], 2)) for name in ("psi", "vartheta")
+            }
+        self.cart_history = (np.empty(0), np.empty(0))  # the last three x, y [m]
+        self.lost_steps: float | None = None
         self.seen = 0
         self.window_rows: int | None = None  # rows of the window, once it has begun
         whole = self._WHOLE if has_camera else self._WHOLE[:1]
@@ -146,6 +168,10 @@ class RunMetrics:
         )
         self._maximum("psi", psi)
         self._maximum("vartheta", vartheta)
+        if "plant.lost_steps" in columns:  # a stepper drive's count, the last row's
+            self.lost_steps = float(columns["plant.lost_steps"][-1])
+        high = self._high_passed(psi, vartheta)
+        jerk, without_jerk = self._cart_jerk(columns["plant.x"], columns["plant.y"])
         self._maximum("V_x", columns["controller.V_x"])
         self._maximum("V_y", columns["controller.V_y"])
         self.sums["distance"].add(distance * distance)
@@ -161,16 +187,49 @@ class RunMetrics:
             if self.window_rows is None:
                 self.window_rows = self.rows - (self.seen + first)
                 self.window_sums = {n: PairwiseSum(self.window_rows) for n in self._WINDOW}
+                if high is not None:
+                    for name in ("psi_high", "vartheta_high"):
+                        self.window_sums[name] = PairwiseSum(self.window_rows)
+                # the jerk needs three rows before it: none for the run's first three
+                self.window_sums["jerk"] = PairwiseSum(
+                    self.window_rows - max(0, 3 - (self.seen + first))
+                )
             elif first:
                 raise ValueError("time must increase: the window is the last rows")
             for name, values in (("psi", psi), ("vartheta", vartheta), ("distance", distance)):
                 part = values[first:]
                 self.window_sums[name].add(part * part)
+            if high is not None:
+                for name, values in zip(("psi_high", "vartheta_high"), high, strict=True):
+                    part = values[first:]
+                    self.window_sums[name].add(part * part)
+            self.window_sums["jerk"].add(jerk[max(first - without_jerk, 0) :])
             self._maximum("distance_window", distance[first:])
             self._maximum(
                 "offset_window", np.hypot(columns["plant.x"][first:], columns["plant.y"][first:])
             )
         self.seen += time.size
+
+    def _high_passed(self, psi: np.ndarray, vartheta: np.ndarray):
+        """The angles through the high-pass, its states carried on (None without it)."""
+        if self.high_pass is None:
+            return None
+        from scipy.signal import sosfilt
+
+        states = self.high_pass_states
+        high_psi, states["psi"] = sosfilt(self.high_pass, psi, zi=states["psi"])
+        high_vartheta, states["vartheta"] = sosfilt(self.high_pass, vartheta, zi=states["vartheta"])
+        return high_psi, high_vartheta
+
+    def _cart_jerk(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, int]:
+        """Squared third differences of the cart's x, y per row [m^2], and how many of the
+        block's first rows have none (the run's first three rows)."""
+        history_x, history_y = self.cart_history
+        without = 3 - history_x.size
+        x, y = np.concatenate((history_x, x)), np.concatenate((history_y, y))
+        self.cart_history = (x[-3:], y[-3:])
+        jerk_x, jerk_y = np.diff(x, 3), np.diff(y, 3)
+        return jerk_x * jerk_x + jerk_y * jerk_y, without
 
     def _maximum(self, name: str, values: np.ndarray) -> None:
         largest = np.max(np.abs(values))
@@ -200,6 +259,12 @@ class RunMetrics:
             "rms_tracking_error_window_m": rms(window("distance")),
             "max_tracking_error_window_m": self.maxima.get("distance_window", math.nan),
             "max_cart_offset_window_m": self.maxima.get("offset_window", math.nan),
+            "rms_psi_above_10Hz_window_deg": rms(window("psi_high")) * DEG,
+            "rms_vartheta_above_10Hz_window_deg": rms(window("vartheta_high")) * DEG,
+            "rms_cart_jerk_window_m_s3": (
+                math.nan if self.interval is None else rms(window("jerk")) / self.interval**3
+            ),
+            "lost_steps": math.nan if self.lost_steps is None else self.lost_steps,
         }
         if self.has_camera:
             metrics["rms_measurement_error_psi_deg"] = rms(self.sums["measurement_psi"]) * DEG
@@ -226,7 +291,11 @@ def gravity_angles(columns: dict[str, np.ndarray], theta: float = 0.0, gamma: fl
 
 
 def compute_metrics(
-    columns: dict[str, np.ndarray], window_start: float, theta: float = 0.0, gamma: float = 0.0
+    columns: dict[str, np.ndarray],
+    window_start: float,
+    theta: float = 0.0,
+    gamma: float = 0.0,
+    interval: float | None = None,
 ) -> dict[str, float]:
     """Angles, voltages, tracking and measurement errors of one run.
 
@@ -239,6 +308,8 @@ def compute_metrics(
         Start of the window of the settled metrics [s].
     theta, gamma : float
         Camera inclinations of the plant [rad]: angle metrics are taken from gravity.
+    interval : float, optional
+        The rows' spacing [s], for the high-frequency part and the jerk (:class:`RunMetrics`).
 
     Returns
     -------
@@ -247,7 +318,9 @@ def compute_metrics(
         values are ``sqrt(np.mean(v * v))`` and maxima ``np.max(np.abs(v))`` of the whole
         columns, to the last bit (:class:`RunMetrics` on a single block).
     """
-    metrics = RunMetrics(len(columns["time"]), window_start, theta, gamma, "camera.psi" in columns)
+    metrics = RunMetrics(
+        len(columns["time"]), window_start, theta, gamma, "camera.psi" in columns, interval
+    )
     metrics.add(columns)
     return metrics.result()
 
@@ -259,9 +332,10 @@ def metrics_of_blocks(
     theta: float = 0.0,
     gamma: float = 0.0,
     has_camera: bool = True,
+    interval: float | None = None,
 ) -> dict[str, float | None]:
     """:func:`compute_metrics` of ``rows`` rows that arrive as ``blocks`` (an iterable)."""
-    metrics = RunMetrics(rows, window_start, theta, gamma, has_camera)
+    metrics = RunMetrics(rows, window_start, theta, gamma, has_camera, interval)
     for block in blocks or ():
         metrics.add(block)
     return metrics.result()

@@ -40,6 +40,7 @@ from pendulum3d.cosim.watchdog import EXIT_ABORTED, EXIT_TIMEOUT
 METRIC_COLUMNS = (
     "time", "plant.psi", "plant.vartheta", "plant.x", "plant.y", "reference.r_x",
     "reference.r_y", "controller.V_x", "controller.V_y", "camera.psi", "camera.vartheta",
+    "plant.lost_steps",
 )  # fmt: skip
 
 
@@ -251,7 +252,12 @@ class RunOutput:
         for writer in (self.csv, self.mat, self.plot):
             writer.open(ordered, rows)
         self.metric_index = {n: j for j, n in enumerate(ordered) if n in METRIC_COLUMNS}
-        self.metrics = RunMetrics(rows, *metric_settings(self.scenario), "camera.psi" in names)
+        self.metrics = RunMetrics(
+            rows,
+            *metric_settings(self.scenario),
+            "camera.psi" in names,
+            self.scenario.output_interval,
+        )
 
     def write(self, block: np.ndarray) -> None:
         block = block[:, self.order]  # one copy per block, in the order of the files
@@ -278,6 +284,7 @@ class RunOutput:
                 result.rows,
                 *metric_settings(self.scenario),
                 "camera.psi" in self.metric_index,
+                self.scenario.output_interval,
             )
         metrics = metrics_json(
             self.scenario, measured, result.stop, result.steps, result.wall_time_s,
@@ -421,7 +428,9 @@ def run_metrics(
     profile : dict, optional
         Seconds inside each instance's calls and in the master.
     """
-    measured = compute_metrics(columns, *metric_settings(scenario))
+    measured = compute_metrics(
+        columns, *metric_settings(scenario), interval=scenario.output_interval
+    )
     return metrics_json(scenario, measured, stop, steps, wall_time, profile)
 
 

@@ -466,51 +466,42 @@ def servo_gains(d: DriveParameters, damping: float) -> ServoGains:
     )
 
 
-def _clamped(value: float, limit: float, error: float) -> tuple[float, float]:
-    """``value`` clipped to ``+-limit``, and the integrator's input: ``error``, or 0 where
-    the output is clipped and ``error`` would drive it further (anti-windup by clamping)."""
-    if value > limit:
-        return limit, min(error, 0.0)
-    if value < -limit:
-        return -limit, max(error, 0.0)
-    return value, error
+def make_servo_rates(d: DriveParameters, gains: ServoGains):
+    """The derivatives of one servo axis' ``(omega, i, z_v, z_i)``.
 
-
-def make_servo_rates(d: DriveParameters, gains_x: ServoGains, gains_y: ServoGains):
-    """The derivatives of both servo axes' ``(omega, i, z_v, z_i)``.
+    Both PI outputs are clipped (``|i*| <= I_max``, ``|u| <= U_max``); an integrator stops
+    where its output is clipped and its error would drive it further (anti-windup by
+    clamping).
 
     Returns
     -------
     callable
-        ``rates(omega_x, i_x, z_vx, z_ix, omega_y, i_y, z_vy, z_iy, omega*_x, omega*_y)``
-        [rad/s, A, rad, A s; rad/s] returning their eight time derivatives.
+        ``rates(omega, i, z_v, z_i, omega*)`` [rad/s, A, rad, A s; rad/s] returning the
+        four time derivatives.
     """
     R, L, k, J, B = d.R_motor, d.L_motor, d.k_motor, d.J_drive, d.B_drive
     I_max, U_max = d.I_max, d.U_max
+    Kp_v, Ki_v, Kp_i, Ki_i = gains.Kp_v, gains.Ki_v, gains.Kp_i, gains.Ki_i
 
-    def axis(gains: ServoGains):
-        Kp_v, Ki_v, Kp_i, Ki_i = gains.Kp_v, gains.Ki_v, gains.Kp_i, gains.Ki_i
-
-        def rates(omega, current, z_v, z_i, reference):
-            error_v = reference - omega
-            demand, dz_v = _clamped(Kp_v * error_v + Ki_v * z_v, I_max, error_v)
-            error_i = demand - current
-            voltage, dz_i = _clamped(Kp_i * error_i + Ki_i * z_i + k * omega, U_max, error_i)
-            return (
-                (k * current - B * omega) / J,
-                (voltage - R * current - k * omega) / L,
-                dz_v,
-                dz_i,
-            )
-
-        return rates
-
-    rates_x, rates_y = axis(gains_x), axis(gains_y)
-
-    def rates(w_x, i_x, v_x, j_x, w_y, i_y, v_y, j_y, reference_x, reference_y):
+    def rates(omega, current, z_v, z_i, reference):
+        # the clipping written out: this runs four times per substep and axis
+        error_v = reference - omega
+        demand = Kp_v * error_v + Ki_v * z_v
+        if demand > I_max:
+            demand, error_v = I_max, min(error_v, 0.0)
+        elif demand < -I_max:
+            demand, error_v = -I_max, max(error_v, 0.0)
+        error_i = demand - current
+        voltage = Kp_i * error_i + Ki_i * z_i + k * omega
+        if voltage > U_max:
+            voltage, error_i = U_max, min(error_i, 0.0)
+        elif voltage < -U_max:
+            voltage, error_i = -U_max, max(error_i, 0.0)
         return (
-            *rates_x(w_x, i_x, v_x, j_x, reference_x),
-            *rates_y(w_y, i_y, v_y, j_y, reference_y),
+            (k * current - B * omega) / J,
+            (voltage - R * current - k * omega) / L,
+            error_v,
+            error_i,
         )
 
     return rates
@@ -554,7 +545,7 @@ class ServoPendulum:
                  d.R_motor * current / gains.Ki_i)
             )  # fmt: skip
         self.motors = tuple(motors)
-        self._motor_rates = make_servo_rates(d, *self.gains)
+        self._rates = tuple(make_servo_rates(d, gains) for gains in self.gains)
         self._accelerations = prescribed_cart(p)
         self._ball_position = make_ball_position(p)
 
@@ -570,42 +561,48 @@ class ServoPendulum:
         n = max(1, math.ceil(h / self.d.drive_substep - 1e-9))
         dt = h / n
         half, sixth = 0.5 * dt, dt / 6.0
-        r, acc, motor = self.r, self._accelerations, self._motor_rates
+        r, acc = self.r, self._accelerations
+        rates_x, rates_y = self._rates
         psi, psi_dot, x, _, vt, vt_dot, y, _ = self.state
         (wx, ix, vx, jx), (wy, iy, vy, jy) = self.motors
         # The four stages written out on plain floats, as PendulumModel.step: per axis the
         # motor's (omega, i, z_v, z_i), then the angles driven by the cart acceleration.
         for _ in range(n):
-            dwx1, dix1, dvx1, djx1, dwy1, diy1, dvy1, djy1 = motor(
-                wx, ix, vx, jx, wy, iy, vy, jy, ref_x, ref_y
-            )
+            dwx1, dix1, dvx1, djx1 = rates_x(wx, ix, vx, jx, ref_x)
+            dwy1, diy1, dvy1, djy1 = rates_y(wy, iy, vy, jy, ref_y)
             a1, _, b1, _ = acc(psi, psi_dot, 0.0, vt, vt_dot, 0.0, r * dwx1, r * dwy1)
             wx2, wy2 = wx + half * dwx1, wy + half * dwy1
             psi_dot2, vt_dot2 = psi_dot + half * a1, vt_dot + half * b1
-            dwx2, dix2, dvx2, djx2, dwy2, diy2, dvy2, djy2 = motor(
-                wx2, ix + half * dix1, vx + half * dvx1, jx + half * djx1,
-                wy2, iy + half * diy1, vy + half * dvy1, jy + half * djy1, ref_x, ref_y,
-            )  # fmt: skip
+            dwx2, dix2, dvx2, djx2 = rates_x(
+                wx2, ix + half * dix1, vx + half * dvx1, jx + half * djx1, ref_x
+            )
+            dwy2, diy2, dvy2, djy2 = rates_y(
+                wy2, iy + half * diy1, vy + half * dvy1, jy + half * djy1, ref_y
+            )
             a2, _, b2, _ = acc(
                 psi + half * psi_dot, psi_dot2, 0.0, vt + half * vt_dot, vt_dot2, 0.0,
                 r * dwx2, r * dwy2,
             )  # fmt: skip
             wx3, wy3 = wx + half * dwx2, wy + half * dwy2
             psi_dot3, vt_dot3 = psi_dot + half * a2, vt_dot + half * b2
-            dwx3, dix3, dvx3, djx3, dwy3, diy3, dvy3, djy3 = motor(
-                wx3, ix + half * dix2, vx + half * dvx2, jx + half * djx2,
-                wy3, iy + half * diy2, vy + half * dvy2, jy + half * djy2, ref_x, ref_y,
-            )  # fmt: skip
+            dwx3, dix3, dvx3, djx3 = rates_x(
+                wx3, ix + half * dix2, vx + half * dvx2, jx + half * djx2, ref_x
+            )
+            dwy3, diy3, dvy3, djy3 = rates_y(
+                wy3, iy + half * diy2, vy + half * dvy2, jy + half * djy2, ref_y
+            )
             a3, _, b3, _ = acc(
                 psi + half * psi_dot2, psi_dot3, 0.0, vt + half * vt_dot2, vt_dot3, 0.0,
                 r * dwx3, r * dwy3,
             )  # fmt: skip
             wx4, wy4 = wx + dt * dwx3, wy + dt * dwy3
             psi_dot4, vt_dot4 = psi_dot + dt * a3, vt_dot + dt * b3
-            dwx4, dix4, dvx4, djx4, dwy4, diy4, dvy4, djy4 = motor(
-                wx4, ix + dt * dix3, vx + dt * dvx3, jx + dt * djx3,
-                wy4, iy + dt * diy3, vy + dt * dvy3, jy + dt * djy3, ref_x, ref_y,
-            )  # fmt: skip
+            dwx4, dix4, dvx4, djx4 = rates_x(
+                wx4, ix + dt * dix3, vx + dt * dvx3, jx + dt * djx3, ref_x
+            )
+            dwy4, diy4, dvy4, djy4 = rates_y(
+                wy4, iy + dt * diy3, vy + dt * dvy3, jy + dt * djy3, ref_y
+            )
             a4, _, b4, _ = acc(
                 psi + dt * psi_dot3, psi_dot4, 0.0, vt + dt * vt_dot3, vt_dot4, 0.0,
                 r * dwx4, r * dwy4,

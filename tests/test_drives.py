@@ -291,3 +291,69 @@ def test_bad_drive_parameters_name_the_key(key, value):
     if key != "drive":
         with pytest.raises(ValueError, match=key):
             DriveParameters(**{key: value})
+
+
+# -- the study's metrics: the angles above 10 Hz, the cart's jerk ------------------------------
+
+
+def _columns(n: int, interval: float, psi, x) -> dict:
+    time = np.arange(n) * interval
+    zero = np.zeros(n)
+    return {
+        "time": time,
+        "plant.psi": psi(time),
+        "plant.vartheta": zero,
+        "plant.x": x(time),
+        "plant.y": zero,
+        "reference.r_x": zero,
+        "reference.r_y": zero,
+        "controller.V_x": zero,
+        "controller.V_y": zero,
+        "plant.lost_steps": np.minimum(time * 10.0, 7.0),
+    }
+
+
+def test_high_frequency_part_and_jerk_of_known_signals():
+    from pendulum3d.cosim.metrics import HIGH_PASS_CUTOFF, compute_metrics
+
+    interval, n = 0.001, 20_001
+    amplitude = 1e-3  # [rad]
+
+    def slow(t):
+        return amplitude * np.sin(2 * np.pi * 0.2 * HIGH_PASS_CUTOFF * t)
+
+    def fast(t):
+        return amplitude * np.sin(2 * np.pi * 5.0 * HIGH_PASS_CUTOFF * t)
+
+    def cubic(t):
+        return 0.5 * t**3  # jerk 3 m/s^3
+
+    rms = amplitude / math.sqrt(2) * 180 / math.pi  # [deg]
+    low = compute_metrics(_columns(n, interval, slow, cubic), 15.0, interval=interval)
+    high = compute_metrics(_columns(n, interval, fast, cubic), 15.0, interval=interval)
+    assert low["rms_psi_above_10Hz_window_deg"] < 0.01 * rms  # 2 Hz: 4th order, 1/625
+    assert high["rms_psi_above_10Hz_window_deg"] == pytest.approx(rms, rel=1e-3)
+    assert high["rms_cart_jerk_window_m_s3"] == pytest.approx(3.0, rel=1e-6)
+    assert high["lost_steps"] == 7.0
+    # without the rows' spacing, or rows too sparse for 10 Hz, there is no such number
+    assert (
+        compute_metrics(_columns(n, interval, fast, cubic), 15.0)["rms_cart_jerk_window_m_s3"]
+        is None
+    )
+    sparse = compute_metrics(_columns(401, 0.05, fast, cubic), 15.0, interval=0.05)
+    assert sparse["rms_psi_above_10Hz_window_deg"] is None
+
+
+def test_high_frequency_part_and_jerk_stream_bit_identically():
+    from pendulum3d.cosim.metrics import RunMetrics, compute_metrics
+
+    interval, n = 0.001, 3_001
+    rng = np.random.default_rng(5)
+    noise = rng.normal(size=n)
+    columns = _columns(n, interval, lambda t: 1e-3 * noise, lambda t: 1e-4 * np.cumsum(noise))
+    whole = compute_metrics(columns, 2.0, interval=interval)
+    for block in (1, 2, 777, 5000):
+        streamed = RunMetrics(n, 2.0, has_camera=False, interval=interval)
+        for start in range(0, n, block):
+            streamed.add({k: v[start : start + block] for k, v in columns.items()})
+        assert streamed.result() == {k: v for k, v in whole.items() if "measurement" not in k}

@@ -162,7 +162,7 @@ def test_results_that_would_not_fit_the_disk_are_refused(tmp_path, capsys):
     path.write_text(yaml.safe_dump(_regulation()))
     assert main(["run", str(path), "--out", str(out), "--stop-time", "1e9"]) == 2
     error = capsys.readouterr().err.strip()
-    assert error.count("\n") == 0 and "1e+11 rows x 31 columns need about" in error
+    assert error.count("\n") == 0 and "1e+11 rows x 36 columns need about" in error
     assert "shorten stop_time or lengthen output_interval" in error
     assert not out.exists() and not list(tmp_path.glob(".huge.*"))
 

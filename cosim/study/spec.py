@@ -79,6 +79,10 @@ METRICS = (
     "rms_tracking_error_window_m",
     "max_tracking_error_window_m",
     "max_cart_offset_window_m",
+    "rms_psi_above_10Hz_window_deg",
+    "rms_vartheta_above_10Hz_window_deg",
+    "rms_cart_jerk_window_m_s3",
+    "lost_steps",
     "rms_measurement_error_psi_deg",
     "rms_measurement_error_vartheta_deg",
 )
