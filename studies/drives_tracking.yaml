@@ -19,5 +19,6 @@ vary:
     - {kind: ramp_circle, radius: 0.05, omega: 0.5, omega_rate: 0.0}
   output_interval: [0.001]
 metrics: [fell, max_abs_psi_deg, max_abs_vartheta_deg, rms_psi_window_deg,
-          rms_vartheta_window_deg, rms_tracking_error_window_m, max_tracking_error_window_m,
-          rms_cart_jerk_window_m_s3, max_abs_V_x, lost_steps]
+          rms_vartheta_window_deg, rms_psi_above_10Hz_window_deg,
+          rms_vartheta_above_10Hz_window_deg, rms_tracking_error_window_m,
+          max_tracking_error_window_m, rms_cart_jerk_window_m_s3, max_abs_V_x, lost_steps]

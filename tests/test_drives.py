@@ -357,3 +357,66 @@ def test_high_frequency_part_and_jerk_stream_bit_identically():
         for start in range(0, n, block):
             streamed.add({k: v[start : start + block] for k, v in columns.items()})
         assert streamed.result() == {k: v for k, v in whole.items() if "measurement" not in k}
+
+
+# -- the FMU in the loop: warnings, the studies ------------------------------------------------
+
+
+def _regulation(drive: str, stop_time: float, **plant) -> dict:
+    return {
+        "name": f"regulation_{drive}",
+        "stop_time": stop_time,
+        "output_interval": 0.001,
+        "plant": {"initial": {"psi_deg": 1.72, "vartheta_deg": 1.72}, "drive": drive, **plant},
+        "camera": {"period": 0.008, "delay": 0.008},
+        "reference": {"kind": "regulation"},
+        "controller": {"name": "state_feedback"},
+    }
+
+
+def test_lost_steps_are_a_warning_with_their_number():
+    from pendulum3d.cosim.run import run_scenario
+
+    result = run_scenario(
+        load_scenario(_regulation("stepper", 0.3, pullout_rate=500.0)), write=False
+    )
+    lost = result.columns["plant.lost_steps"][-1]
+    assert lost > 100 and result.metrics["lost_steps"] == lost
+    messages = [m.text for m in result.log.last.values() if m.instance == "plant"]
+    assert any(f"the stepper lost {lost:.0f} steps" in text for text in messages), messages
+    # the motor's count runs ahead of the cart by the lost steps (both axes together)
+    counted = np.abs(result.columns["plant.x_motor"] - result.columns["plant.x"])
+    counted += np.abs(result.columns["plant.y_motor"] - result.columns["plant.y"])
+    assert counted[-1] > 0.5 * lost * D.step_length
+
+
+def test_a_stepper_run_is_reproducible_and_the_identified_drive_the_default():
+    from pendulum3d.cosim.run import run_scenario
+
+    first = run_scenario(load_scenario(_regulation("stepper", 1.0)), write=False)
+    second = run_scenario(load_scenario(_regulation("stepper", 1.0)), write=False)
+    assert first.metrics["rms_cart_jerk_window_m_s3"] > 100.0  # the steps
+    for name, values in first.columns.items():
+        assert values.tobytes() == second.columns[name].tobytes(), name
+    named = run_scenario(load_scenario(_regulation("identified", 1.0)), write=False)
+    default = _regulation("identified", 1.0)
+    del default["plant"]["drive"]
+    unnamed = run_scenario(load_scenario(default), write=False)
+    for name, values in named.columns.items():
+        assert values.tobytes() == unnamed.columns[name].tobytes(), name
+    assert np.all(named.columns["plant.x_motor"] == named.columns["plant.x"])
+    assert not np.any(named.columns["plant.i_x"]) and not np.any(named.columns["plant.lost_steps"])
+
+
+def test_the_drive_studies_resolve():
+    from pendulum3d.cosim.study.spec import load_study
+
+    regulation = load_study("drives")
+    assert len(regulation.cases) == 12
+    tracking = load_study("drives_tracking")
+    assert len(tracking.cases) == 54
+    for study in (regulation, tracking):
+        drives = {case.values["plant.drive"] for case in study.cases}
+        assert drives == {"identified", "stepper", "servo"}
+        assert all(case.scenario.output_interval == 0.001 for case in study.cases)
+    assert {c.controller for c in tracking.cases} >= {"mpc", "universal_tracking"}
