@@ -192,7 +192,7 @@ class RunMetrics:
                         self.window_sums[name] = PairwiseSum(self.window_rows)
                 # the jerk needs three rows before it: none for the run's first three
                 self.window_sums["jerk"] = PairwiseSum(
-                    self.window_rows - max(0, 3 - (self.seen + first))
+                    max(0, self.window_rows - max(0, 3 - (self.seen + first)))
                 )
             elif first:
                 raise ValueError("time must increase: the window is the last rows")

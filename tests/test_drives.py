@@ -342,6 +342,10 @@ def test_high_frequency_part_and_jerk_of_known_signals():
     )
     sparse = compute_metrics(_columns(401, 0.05, fast, cubic), 15.0, interval=0.05)
     assert sparse["rms_psi_above_10Hz_window_deg"] is None
+    # a run that stops within its first three rows has no jerk (and no error)
+    for rows in (1, 2, 3, 4):
+        short = compute_metrics(_columns(rows, interval, fast, cubic), 0.0, interval=interval)
+        assert (short["rms_cart_jerk_window_m_s3"] is None) == (rows <= 3)
 
 
 def test_high_frequency_part_and_jerk_stream_bit_identically():
