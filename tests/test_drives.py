@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import yaml
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
@@ -424,3 +425,34 @@ def test_the_drive_studies_resolve():
         assert drives == {"identified", "stepper", "servo"}
         assert all(case.scenario.output_interval == 0.001 for case in study.cases)
     assert {c.controller for c in tracking.cases} >= {"mpc", "universal_tracking"}
+
+
+def test_the_drive_study_table_is_reproducible(tmp_path):
+    """studies/drives.yaml at 1 s with two regulators, run twice on the study engine: the
+    same table (but the wall times), and the drives' numbers where the docs say."""
+    import csv
+
+    from pendulum3d.cosim.study.spec import load_study, study_file
+    from pendulum3d.cosim.sweep import run_study
+
+    document = yaml.safe_load(study_file("drives").read_text())
+    document.update(stop_time=1.0, controllers=["state_feedback", "mrac"])
+    scenario = study_file("drives").parent / document["scenario"]
+    document["scenario"] = str(scenario.resolve())
+    tables = []
+    for run in ("first", "second"):
+        study = load_study(document)
+        run_study(study, tmp_path / run, workers=2, progress=False, plot=False)
+        with open(tmp_path / run / "cases.csv", newline="") as file:
+            rows = [
+                {k: v for k, v in row.items() if k != "wall_time_s"} for row in csv.DictReader(file)
+            ]
+        tables.append(rows)
+    assert tables[0] == tables[1] and len(tables[0]) == 6
+    jerk = {
+        (r["controller"], r["plant.drive"]): float(r["rms_cart_jerk_window_m_s3"])
+        for r in tables[0]
+    }
+    for controller in ("state_feedback", "mrac"):
+        assert jerk[controller, "stepper"] > 100 * jerk[controller, "identified"]
+        assert jerk[controller, "servo"] < 10 * jerk[controller, "identified"]
