@@ -20,7 +20,49 @@ REGULATION_WINDOW = 5.0
 #: Cut-off [Hz] of the high-pass that gives the angles' high-frequency part in the window,
 #: a fourth-order Butterworth run causally from the first row (a stepper's jerks, 6.2).
 HIGH_PASS_CUTOFF = 10.0
-HIGH_PASS_ORDER = 4
+
+
+class ButterworthHighPass:
+    """A causal fourth-order Butterworth high-pass, run over blocks with its state kept.
+
+    Two biquads (the bilinear transform, prewarped at the cut-off, of the analogue
+    sections ``s^2 / (s^2 + (omega_c / Q) s + omega_c^2)`` with ``Q = 1 / (2 cos(pi/8))``
+    and ``1 / (2 cos(3 pi/8))``), each in transposed direct form II.  Plain floats, sample
+    by sample: the same numbers whatever the blocks (and no scipy.signal to import, which
+    costs a run more than its metrics).
+
+    Parameters
+    ----------
+    cutoff : float
+        [Hz], below the rows' Nyquist frequency.
+    interval : float
+        The rows' spacing [s].
+    """
+
+    def __init__(self, cutoff: float, interval: float):
+        k = math.tan(math.pi * cutoff * interval)
+        self.sections = []
+        for q in (0.5 / math.cos(math.pi / 8.0), 0.5 / math.cos(3.0 * math.pi / 8.0)):
+            norm = 1.0 / (1.0 + k / q + k * k)
+            # b = norm (1, -2, 1); a = (1, a1, a2)
+            self.sections.append((norm, 2.0 * (k * k - 1.0) * norm, (1.0 - k / q + k * k) * norm))
+        self.states = [[0.0, 0.0], [0.0, 0.0]]
+
+    def __call__(self, values: np.ndarray) -> np.ndarray:
+        """The next values through the filter, shape as ``values``."""
+        signal = values.tolist()
+        for (b0, a1, a2), state in zip(self.sections, self.states, strict=True):
+            s1, s2 = state
+            out = []
+            append = out.append
+            for x in signal:
+                y = b0 * x + s1
+                s1 = -2.0 * b0 * x - a1 * y + s2
+                s2 = b0 * x - a2 * y
+                append(y)
+            state[0], state[1] = s1, s2
+            signal = out
+        return np.array(signal)
 
 
 def default_window_start(stop_time: float, problem: str) -> float:
@@ -136,15 +178,11 @@ class RunMetrics:
         self.rows, self.window_start = rows, float(window_start)
         self.theta, self.gamma, self.has_camera = theta, gamma, has_camera
         self.interval = interval
-        self.high_pass = None  # second-order sections, and their states per angle
+        self.high_pass = None  # one filter per angle
         if interval is not None and 2.0 * HIGH_PASS_CUTOFF * interval < 1.0:
-            from scipy.signal import butter
-
-            self.high_pass = butter(
-                HIGH_PASS_ORDER, HIGH_PASS_CUTOFF, "highpass", fs=1.0 / interval, output="sos"
-            )
-            self.high_pass_states = {
-                name: np.zeros((self.high_pass.shape[0], 2)) for name in ("psi", "vartheta")
+            self.high_pass = {
+                name: ButterworthHighPass(HIGH_PASS_CUTOFF, interval)
+                for name in ("psi", "vartheta")
             }
         self.cart_history = (np.empty(0), np.empty(0))  # the last three x, y [m]
         self.lost_steps: float | None = None
@@ -214,12 +252,7 @@ class RunMetrics:
         """The angles through the high-pass, its states carried on (None without it)."""
         if self.high_pass is None:
             return None
-        from scipy.signal import sosfilt
-
-        states = self.high_pass_states
-        high_psi, states["psi"] = sosfilt(self.high_pass, psi, zi=states["psi"])
-        high_vartheta, states["vartheta"] = sosfilt(self.high_pass, vartheta, zi=states["vartheta"])
-        return high_psi, high_vartheta
+        return self.high_pass["psi"](psi), self.high_pass["vartheta"](vartheta)
 
     def _cart_jerk(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, int]:
         """Squared third differences of the cart's x, y per row [m^2], and how many of the

@@ -349,6 +349,18 @@ def test_high_frequency_part_and_jerk_of_known_signals():
         assert (short["rms_cart_jerk_window_m_s3"] is None) == (rows <= 3)
 
 
+def test_the_high_pass_is_scipys_butterworth():
+    from scipy.signal import butter, sosfilt
+
+    from pendulum3d.cosim.metrics import ButterworthHighPass
+
+    signal = np.random.default_rng(2).normal(size=5000)
+    for interval in (0.001, 0.01):
+        expected = sosfilt(butter(4, 10.0, "highpass", fs=1 / interval, output="sos"), signal)
+        got = ButterworthHighPass(10.0, interval)(signal)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+
+
 def test_high_frequency_part_and_jerk_stream_bit_identically():
     from pendulum3d.cosim.metrics import RunMetrics, compute_metrics
 
