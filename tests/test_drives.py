@@ -440,21 +440,26 @@ def test_the_drive_studies_resolve():
 
 
 def test_the_drive_study_table_is_reproducible(tmp_path):
-    """studies/drives.yaml at 1 s with two regulators, run twice on the study engine: the
-    same table (but the wall times), and the drives' numbers where the docs say."""
+    """studies/drives.yaml at 1 s with two regulators, run twice by `cosim sweep` (each in
+    its own process, as the study engine runs): the same table (but the wall times), and
+    the drives' jerks where the docs say."""
     import csv
+    import subprocess
+    import sys
 
-    from pendulum3d.cosim.study.spec import load_study, study_file
-    from pendulum3d.cosim.sweep import run_study
+    from pendulum3d.cosim.study.spec import study_file
 
     document = yaml.safe_load(study_file("drives").read_text())
     document.update(stop_time=1.0, controllers=["state_feedback", "mrac"])
-    scenario = study_file("drives").parent / document["scenario"]
-    document["scenario"] = str(scenario.resolve())
+    document["scenario"] = str((study_file("drives").parent / document["scenario"]).resolve())
+    path = tmp_path / "drives.yaml"
+    path.write_text(yaml.safe_dump(document))
     tables = []
     for run in ("first", "second"):
-        study = load_study(document)
-        run_study(study, tmp_path / run, workers=2, progress=False, plot=False)
+        command = [sys.executable, "-m", "pendulum3d.cosim", "sweep", str(path)]
+        command += ["--out", str(tmp_path / run), "--workers", "2", "--no-plot"]
+        completed = subprocess.run(command, capture_output=True, text=True, timeout=600)
+        assert completed.returncode == 0, completed.stderr
         with open(tmp_path / run / "cases.csv", newline="") as file:
             rows = [
                 {k: v for k, v in row.items() if k != "wall_time_s"} for row in csv.DictReader(file)
