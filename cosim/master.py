@@ -117,18 +117,22 @@ class InstanceSpec:
 
 @dataclass(frozen=True)
 class Limit:
-    """Stop the run when ``abs(column) > bound``; ``reason`` names what happened."""
+    """Stop the run when ``abs(column) > bound``; ``reason`` names what happened, ``kind``
+    is the stop's kind (:attr:`StopInfo.kind`)."""
 
     column: str
     bound: float
     reason: str
+    kind: str = "limit"
 
 
 @dataclass(frozen=True)
 class StopInfo:
     """Why and when a run ended early."""
 
-    kind: str  # limit, nan, fmu_error, interrupted, aborted, fmu_timeout, output_error
+    # limit, nan, fmu_error, interrupted, aborted, fmu_timeout, output_error; deadline (a
+    # paced run, pendulum3d.cosim.realtime) or a Limit's own kind
+    kind: str
     time: float
     message: str
 
@@ -485,7 +489,7 @@ class _Recorder:
             if abs(values[column]) > limit.bound:
                 raise StopSimulation(
                     StopInfo(
-                        "limit",
+                        limit.kind,
                         t,
                         f"{limit.reason} at t = {t:.3f} s (|{limit.column}| > {limit.bound:.6g})",
                     )
@@ -581,6 +585,7 @@ class Master:
         profile: bool = False,
         sink: RowSink | None = None,
         on_abort: Callable[[MasterResult], int] | None = None,
+        pace: Callable[[Callable], Callable] | None = None,
     ) -> MasterResult:
         """Instantiate, initialise, simulate to ``stop_time`` and free every instance.
 
@@ -598,6 +603,12 @@ class Master:
             second Ctrl-C, ``call_timeout``), after the recorded rows went to ``sink``:
             ``on_abort(result)`` writes what it needs and returns the exit code of the
             process, which then ends at once (the stuck call cannot be taken back).
+        pace : callable, optional
+            The per-step hook: ``pace(advance)`` returns the function that steps the due
+            instances of each macro step, ``stepped(due, t)``, called once per step after
+            the step's publishing and recording, which must call ``advance(due, t)``
+            (:class:`pendulum3d.cosim.realtime.Pacer` waits there for the step's
+            deadline); it may raise :class:`StopSimulation`.  None: the loop as it is.
         """
         n_steps = _multiple(stop_time - start_time, self.step, "stop_time")
         instances: list[_Instance] = []
@@ -613,7 +624,9 @@ class Master:
             for instance, spec in zip(instances, self.specs, strict=True):
                 instance.fmu.set_start_values(spec.start_values)
                 instance.fmu.initialize(start_time, stop_time)
-            return self._simulate(instances, n_steps, start_time, progress, profile, sink, on_abort)
+            return self._simulate(
+                instances, n_steps, start_time, progress, profile, sink, on_abort, pace
+            )
         finally:
             for instance in instances:
                 instance.fmu.close()
@@ -682,7 +695,7 @@ class Master:
 
     # -- the loop ----------------------------------------------------------------------------
     def _simulate(
-        self, instances, n_steps, start_time, progress, profile, sink, on_abort
+        self, instances, n_steps, start_time, progress, profile, sink, on_abort, pace=None
     ) -> MasterResult:
         h, record_every = self.step, self.record_every
         rows = n_steps // record_every + 1  # every record_every-th step and the end
@@ -714,6 +727,8 @@ class Master:
             for phase_due in due
         ]
         advance = self._gauss_seidel if self.algorithm == "gauss-seidel" else self._jacobi
+        if pace is not None:  # wrapped once here: the loop below is the same either way
+            advance = pace(advance)
         record = recorder.record
 
         chunk = max(1, round(1.0 / h))  # report progress about once per simulated second

@@ -24,7 +24,14 @@ import numpy as np
 
 from pendulum3d.controllers.registry import CONTROLLERS
 from pendulum3d.cosim.build import build_all
-from pendulum3d.cosim.master import CHUNK_ROWS, Master, MasterResult, StopInfo, output_names
+from pendulum3d.cosim.master import (
+    CHUNK_ROWS,
+    Limit,
+    Master,
+    MasterResult,
+    StopInfo,
+    output_names,
+)
 from pendulum3d.cosim.metrics import (
     IncompleteRowsError,
     RunMetrics,
@@ -32,10 +39,15 @@ from pendulum3d.cosim.metrics import (
     default_window_start,
     metrics_of_blocks,
 )
+from pendulum3d.cosim.realtime import Pacer, RealtimeOptions, realtime_settings
 from pendulum3d.cosim.scenario import Scenario, load_scenario
 from pendulum3d.cosim.system import assemble, column_order, fall_limits
 from pendulum3d.cosim.watchdog import EXIT_ABORTED, EXIT_TIMEOUT
 
+#: The model identifier of the bridge to a controller outside the process.
+BRIDGE = "RemoteController"
+#: The stop of a run whose remote controller stopped answering.
+REMOTE_LOST = "remote_lost"
 #: The columns the metrics read.
 METRIC_COLUMNS = (
     "time", "plant.psi", "plant.vartheta", "plant.x", "plant.y", "reference.r_x",
@@ -97,6 +109,7 @@ def run_scenario(
     chunk_rows: int = CHUNK_ROWS,
     call_timeout: float | None = None,
     report: Callable[[RunResult], int] | None = None,
+    realtime: RealtimeOptions | None = None,
 ) -> RunResult:
     """Run a scenario through the FMUs and (optionally) write its result files.
 
@@ -128,6 +141,9 @@ def run_scenario(
         If the run is aborted inside an FMU call (second Ctrl-C, ``call_timeout``), the
         results so far are written and ``report(result)`` is called from the master's
         watchdog thread; it returns the exit code of the process, which then ends.
+    realtime : RealtimeOptions, optional
+        Pace the run by the wall clock (as ``--realtime``; default: the scenario's
+        ``realtime`` section, else not paced); metrics.json gets a ``realtime`` block.
 
     Raises
     ------
@@ -145,10 +161,12 @@ def run_scenario(
     if call_timeout is not None:
         scenario.call_timeout = call_timeout
         scenario.document["call_timeout"] = call_timeout
+    if realtime is None and scenario.realtime is not None:
+        realtime = RealtimeOptions(**scenario.realtime)
     if not scenario.default_loop:
         return run_system(
             scenario, out_dir=out_dir, fmu_dir=fmu_dir, progress=progress, profile=profile,
-            write=write,
+            write=write, realtime=realtime,
         )  # fmt: skip
     info = CONTROLLERS[scenario.controller_id]
     if info.problem != scenario.problem:
@@ -167,7 +185,7 @@ def run_scenario(
             step=scenario.step,
             algorithm=scenario.algorithm,
             output_interval=scenario.output_interval,
-            limits=fall_limits(scenario.fall_limit),
+            limits=fall_limits(scenario.fall_limit) + remote_limits(specs),
             log=log,
             algebraic_loops="delay" if scenario.system is None else scenario.system.algebraic_loops,
             chunk_rows=chunk_rows,
@@ -176,11 +194,16 @@ def run_scenario(
 
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
     if not write:
-        result = master().run(scenario.stop_time, progress=callback, profile=profile)
+        with paced(scenario, realtime) as pacer:
+            result = master().run(
+                scenario.stop_time, progress=callback, profile=profile, pace=pacer
+            )
         columns = column_order(result.columns)
         metrics = run_metrics(
             scenario, columns, result.stop, result.steps, result.wall_time_s, result.profile
         )
+        if pacer is not None:
+            metrics["realtime"] = pacer.stats.report()
         return RunResult(
             scenario, columns, metrics, result.stop, None, result.profile, result.log, 1, labels
         )
@@ -202,9 +225,11 @@ def run_scenario(
         return EXIT_ABORTED if result.stop.kind == "aborted" else EXIT_TIMEOUT
 
     try:
-        result = master(output.log).run(
-            scenario.stop_time, progress=callback, profile=profile, sink=output, on_abort=aborted
-        )
+        with paced(scenario, realtime) as output.pacer:
+            result = master(output.log).run(
+                scenario.stop_time, progress=callback, profile=profile, sink=output,
+                on_abort=aborted, pace=output.pacer,
+            )  # fmt: skip
         with _interrupts_deferred():
             run = output.finish(result)
             run.out_dir = staged.commit()
@@ -241,6 +266,7 @@ class RunOutput:
         self.plot = Decimated()
         self.log = LogFile(folder / "fmu.log")
         self.metrics: RunMetrics | None = None
+        self.pacer: Pacer | None = None  # a paced run's: its block goes into metrics.json
         self.order = np.empty(0, dtype=np.intp)
         self.metric_index: dict[str, int] = {}
 
@@ -283,6 +309,8 @@ class RunOutput:
             self.scenario, measured, result.stop, result.steps, result.wall_time_s,
             result.profile,
         )  # fmt: skip
+        if self.pacer is not None:
+            metrics["realtime"] = self.pacer.stats.report()
         write_metadata(self.folder, metrics, self.scenario.document)
         columns = self.plot.columns()
         if plot and self.plot_title is not None and columns["time"].size:
@@ -293,6 +321,41 @@ class RunOutput:
             self.scenario, columns, metrics, result.stop, None, result.profile, result.log,
             self.plot.stride,
         )  # fmt: skip
+
+
+@contextmanager
+def paced(scenario: Scenario, options: RealtimeOptions | None, start_time: float = 0.0):
+    """The :class:`pendulum3d.cosim.realtime.Pacer` of a run (None: not paced), with the
+    real-time settings applied and the garbage collector kept out while the block runs.
+
+    A setting that is not permitted is reported on one line and the run goes on.
+    """
+    if options is None:
+        yield None
+        return
+    n_steps = round((scenario.stop_time - start_time) / scenario.step)
+    pacer = Pacer(scenario.step, n_steps, options)
+    with realtime_settings(options) as (applied, refused), pacer.garbage_kept_out():
+        if refused:
+            print(
+                f"cosim run: warning: not permitted, so not applied: {'; '.join(refused)}; "
+                "the run goes on",
+                file=sys.stderr,
+            )
+        pacer.stats.settings = {**applied, "not_applied": refused}
+        yield pacer
+
+
+def remote_limits(specs) -> list[Limit]:
+    """The stop of a run whose remote controller (the RemoteController bridge) was lost:
+    its output ``lost`` turns 1 after the configured number of misses in a row."""
+    from pendulum3d.cosim.fmu_archive import model_description
+
+    return [
+        Limit(f"{spec.name}.lost", 0.5, f"remote controller of {spec.name} lost", REMOTE_LOST)
+        for spec in specs
+        if model_description(spec.path).coSimulation.modelIdentifier == BRIDGE
+    ]
 
 
 @contextmanager
@@ -338,6 +401,7 @@ def run_system(
     instances=None,
     connections=None,
     start_time: float = 0.0,
+    realtime: RealtimeOptions | None = None,
 ) -> RunResult:
     """Run a system that is not the loop (``system.loop: none``, an SSP file).
 
@@ -355,9 +419,11 @@ def run_system(
         algebraic_loops=scenario.system.algebraic_loops,
     )
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
-    result = master.run(
-        scenario.stop_time, start_time=start_time, progress=callback, profile=profile
-    )
+    with paced(scenario, realtime, start_time) as pacer:
+        result = master.run(
+            scenario.stop_time, start_time=start_time, progress=callback, profile=profile,
+            pace=pacer,
+        )  # fmt: skip
     stop, wall_time = result.stop, result.wall_time_s
     simulated = result.steps * scenario.step
     metrics = {
@@ -373,6 +439,8 @@ def run_system(
         "wall_time_s": wall_time,
         "realtime_factor": simulated / wall_time if wall_time > 0 else math.inf,
     }
+    if pacer is not None:
+        metrics["realtime"] = pacer.stats.report()
     destination = None
     if write:
         from pendulum3d.cosim.results import atomic_folder, write_csv, write_mat, write_metadata
@@ -437,8 +505,8 @@ def metrics_json(
     :func:`pendulum3d.cosim.metrics.compute_metrics`) and the speed.
 
     ``stop_reason`` is the kind of stop (``limit``, ``nan``, ``fmu_error``,
-    ``interrupted``, ``aborted``, ``fmu_timeout``, ``output_error``; None for a complete
-    run) and
+    ``interrupted``, ``aborted``, ``fmu_timeout``, ``output_error``, ``deadline`` (a
+    paced run's overruns), ``remote_lost``; None for a complete run) and
     ``stop_message`` says what happened.
     """
     fell = stop is not None and stop.kind == "limit"

@@ -65,6 +65,38 @@ def add_parser(subparsers) -> None:
         action="store_true",
         help="report the time per macro step inside each FMU and in the master",
     )
+    paced = parser.add_argument_group(
+        "real time", "pace the run by the wall clock (docs/realtime.md)"
+    )
+    paced.add_argument(
+        "--realtime",
+        type=float,
+        nargs="?",
+        const=1.0,
+        metavar="FACTOR",
+        help="macro step k starts at k h / FACTOR after the first (default FACTOR 1: real "
+        "time; the scenario's realtime.factor if it has one); metrics.json gets a realtime "
+        "block: lateness of the step starts, overruns, drift",
+    )
+    paced.add_argument(
+        "--realtime-strict",
+        type=int,
+        metavar="N",
+        help="stop a paced run after N overruns in a row (stop_reason: deadline, exit 1)",
+    )
+    paced.add_argument(
+        "--rt-priority",
+        type=int,
+        metavar="N",
+        help="run the paced loop at SCHED_FIFO priority N (1-99) where permitted",
+    )
+    paced.add_argument("--cpu", type=int, metavar="K", help="run the paced loop on CPU K only")
+    paced.add_argument(
+        "--keep-gc",
+        action="store_true",
+        help="leave Python's garbage collector as it is in a paced run (by default it is "
+        "frozen and collected at safe points), to measure its effect",
+    )
     parser.set_defaults(main=main)
 
 
@@ -86,6 +118,7 @@ def main(args) -> int:
             math.isfinite(args.call_timeout) and args.call_timeout > 0
         ):
             raise ScenarioError("command line", "--call-timeout", args.call_timeout, "a number > 0")
+        realtime = realtime_options(args, scenario.realtime)
         if args.out is not None:
             from pendulum3d.cosim.results import check_destination
 
@@ -109,6 +142,7 @@ def main(args) -> int:
             profile=args.profile,
             call_timeout=args.call_timeout,
             report=report,
+            realtime=realtime,
         )
     except (ScenarioError, OutputError) as error:
         bar.close()
@@ -129,6 +163,7 @@ def _run_ssp(args) -> int:
         return EXIT_BAD_INPUT
     try:
         system = load_ssp(args.scenario, stop_time=args.stop_time, algorithm=args.algorithm)
+        realtime = realtime_options(args, None)
         if args.out is not None:
             check_destination(args.out)
     except (ScenarioError, OutputError) as error:
@@ -137,11 +172,45 @@ def _run_ssp(args) -> int:
     bar = ProgressBar(system.scenario.name)
     with system:
         try:
-            result = system.run(out_dir=args.out, progress=bar, profile=args.profile)
+            result = system.run(
+                out_dir=args.out, progress=bar, profile=args.profile, realtime=realtime
+            )
         finally:
             bar.close()
     _print_summary(result)
     return exit_code(result)
+
+
+def realtime_options(args, section: dict | None):
+    """The pacing the command line and the scenario's ``realtime`` section ask for (the
+    command line wins), or None; ScenarioError for a bad option."""
+    from pendulum3d.cosim.realtime import RealtimeOptions
+    from pendulum3d.cosim.scenario import ScenarioError
+
+    checks = (
+        ("--realtime", args.realtime, "a number > 0", lambda v: math.isfinite(v) and v > 0),
+        ("--realtime-strict", args.realtime_strict, "a whole number >= 1", lambda v: v >= 1),
+        ("--rt-priority", args.rt_priority, "a whole number 1-99", lambda v: 1 <= v <= 99),
+        ("--cpu", args.cpu, "a CPU of this machine (0, 1, ...)", lambda v: v >= 0),
+    )
+    for option, value, allowed, valid in checks:
+        if value is not None and not valid(value):
+            raise ScenarioError("command line", option, value, allowed)
+    if args.realtime is None and section is None:
+        others = [o for o, v, _, _ in checks[1:] if v is not None] + (
+            ["--keep-gc"] if args.keep_gc else []
+        )
+        if others:
+            raise ScenarioError("command line", others[0], "given", "only with --realtime")
+        return None
+    section = section or {}
+    return RealtimeOptions(
+        factor=args.realtime if args.realtime is not None else section.get("factor", 1.0),
+        strict=args.realtime_strict if args.realtime_strict is not None else section.get("strict"),
+        collect_garbage=not args.keep_gc,
+        rt_priority=args.rt_priority,
+        cpu=args.cpu,
+    )
 
 
 def exit_code(result) -> int:
@@ -177,6 +246,7 @@ def _print_summary(result) -> None:
             file=sys.stderr,
         )
     if m["controller"] is None:
+        _print_realtime(m)
         if result.out_dir is not None:
             print(f"  results in {result.out_dir}/")
         return
@@ -194,5 +264,23 @@ def _print_summary(result) -> None:
     if result.profile is not None:
         parts = ", ".join(f"{k} {v:.1f}" for k, v in m["profile_us_per_step"].items())
         print(f"  µs per macro step: {parts}")
+    _print_realtime(m)
     if result.out_dir is not None:
         print(f"  results in {result.out_dir}/")
+
+
+def _print_realtime(metrics: dict) -> None:
+    """A paced run's summary line, and a warning if it did not keep up."""
+    from pendulum3d.cosim.realtime import summary_line
+
+    block = metrics.get("realtime")
+    if block is None:
+        return
+    print(summary_line(block))
+    if block["overruns"]:
+        print(
+            f"cosim run: warning: {block['overruns']} of {block['steps']} macro steps overran "
+            f"their deadline (longest run {block['longest_overrun_run']}): this machine did not "
+            f"keep up at realtime factor {block['factor']:g}",
+            file=sys.stderr,
+        )

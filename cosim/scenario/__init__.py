@@ -43,6 +43,7 @@ from pendulum3d.cosim.scenario.schema import (
     number,
     plant_initial,
     read_document,
+    realtime_section,
     scenario_file,
     section_values,
     unknown_key,
@@ -176,6 +177,7 @@ def load_scenario(
 
     window_start = settings.pop("window_start")
     call_timeout = settings.pop("call_timeout")
+    realtime = settings.pop("realtime")
     resolved = {**document, **settings}
     resolved["controller"] = {"name": controller_id, **dict(document.get("controller") or {})}
     resolved["controller"]["name"] = controller_id
@@ -185,6 +187,7 @@ def load_scenario(
         fall_limit=math.radians(settings["fall_limit_deg"]),
         window_start=window_start,
         call_timeout=call_timeout,
+        realtime=realtime,
         controller_id=controller_id,
         controller_design=controller_design,
         components=components,
@@ -246,11 +249,13 @@ def _generic_system(source, document, settings, controller, fmu_dir) -> Scenario
         raise ScenarioError(source, "system.instances", None, "at least one instance")
     _check_assembly(source, {}, built, system)
     window_start = settings.pop("window_start")
+    realtime = settings.pop("realtime")
     return Scenario(
         source=source,
         description=document.get("description", ""),
         fall_limit=math.radians(settings["fall_limit_deg"]),
         window_start=window_start,
+        realtime=realtime,
         controller_id=None,
         controller_design={},
         components={},
@@ -310,6 +315,9 @@ def _settings(source: str, document: dict, stem: str) -> dict:
         "fall_limit_deg": fall_limit_deg,
         "window_start": window_start,
         "call_timeout": call_timeout,
+        "realtime": (
+            realtime_section(source, document["realtime"]) if "realtime" in document else None
+        ),
     }
 
 

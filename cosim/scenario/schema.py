@@ -41,9 +41,12 @@ TOP_LEVEL = (
     "fall_limit_deg",
     "call_timeout",
     "metrics",
+    "realtime",
     "system",
     *INSTANCES,
 )
+#: The keys of a scenario's ``realtime`` section (a run paced by the wall clock).
+REALTIME_KEYS = ("factor", "strict")
 
 
 class ScenarioError(ValueError):
@@ -111,6 +114,9 @@ class Scenario:
     system: Any = None
     #: Wall-clock limit of one FMI call [s] (``call_timeout``), None for none.
     call_timeout: float | None = None
+    #: The ``realtime`` section: ``{"factor": float, "strict": int or None}``; None: the run
+    #: is not paced.
+    realtime: dict[str, Any] | None = None
 
     @property
     def problem(self) -> str:
@@ -160,6 +166,22 @@ def unknown_key(source: str, key: str, name: str, allowed) -> ScenarioError:
     hint = f"did you mean {close[0]!r}? " if close else ""
     listing = ", ".join(allowed) if len(allowed) <= 12 else ", ".join(allowed[:12]) + ", ..."
     return ScenarioError(source, key, name, f"unknown key; {hint}allowed: {listing}")
+
+
+def realtime_section(source: str, value: Any) -> dict[str, Any]:
+    """The checked ``realtime`` section: ``factor`` (> 0, default 1) and ``strict`` (a whole
+    number >= 1 of overruns in a row that stops the run, or None)."""
+    section = mapping(source, "realtime", {} if value is None else value)
+    for name in section:
+        if name not in REALTIME_KEYS:
+            raise unknown_key(source, f"realtime.{name}", name, REALTIME_KEYS)
+    factor = number(source, "realtime.factor", section.get("factor", 1.0), positive=True)
+    strict = section.get("strict")
+    if strict is not None and (
+        isinstance(strict, bool) or not isinstance(strict, int) or strict < 1
+    ):
+        raise ScenarioError(source, "realtime.strict", strict, "a whole number >= 1 (or no key)")
+    return {"factor": float(factor), "strict": strict}
 
 
 def multiple_of_step(source: str, key: str, value: float, step: float) -> None:

@@ -119,6 +119,16 @@ MODELS = {
         _CONTROLLER_IO + _matrix("K", 8, 2, 8) + _matrix("L", 24, 8, 4),
         versions=("2.0",),
     ),
+    "CSleep": CModel(
+        "sleep.c",
+        (
+            Var("y", 0, "Real", "output"),
+            Var("work", 1, "Real", "parameter", 0.0, "s"),
+            Var("from", 2, "Real", "parameter", 0.0, "s"),
+            Var("until", 3, "Real", "parameter", 1e300, "s"),
+        ),
+        versions=("2.0",),
+    ),
 }
 
 
