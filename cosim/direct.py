@@ -85,19 +85,38 @@ def initialised_shells(scenario: Scenario, start_time: float = 0.0) -> dict:
         component = scenario.components[name]
         if component.fmu is not None:
             raise ValueError(f"{name}: the direct baseline runs only our own models")
-        identifier = component.model_identifier
-        shell = classes[identifier](instance_name=name)
-        setters = {variable.name: variable.setter for variable in shell.vars.values()}
-        for parameter, value in {
-            **baked_parameters(FMUS[identifier]),
-            **component.start_values,
-        }.items():
-            setters[parameter](value)
-        shell.setup_experiment(start_time, scenario.stop_time, None)
-        shell.enter_initialization_mode()
-        shell.exit_initialization_mode()
-        shells[name] = shell
+        shells[name] = initialised_shell(
+            classes[component.model_identifier], name, component.start_values, start_time,
+            scenario.stop_time,
+        )  # fmt: skip
     return shells
+
+
+def initialised_shell(
+    slave: type, name: str, start_values: dict, start_time: float, stop_time: float | None
+):
+    """One FMU shell of ours as an importer would set it up, without FMI: the build's baked
+    gains, then ``start_values``, set; experiment set up; initialised.
+
+    Parameters
+    ----------
+    slave : type
+        The shell's slave class (:func:`pendulum3d.fmus.catalogue.slave_classes`).
+    name : str
+        Instance name.
+    start_values : dict
+        Parameter name -> value (SI units), over the baked ones.
+    start_time, stop_time : float
+        [s]; ``stop_time`` None for none.
+    """
+    shell = slave(instance_name=name)
+    setters = {variable.name: variable.setter for variable in shell.vars.values()}
+    for parameter, value in {**baked_parameters(FMUS[slave.__name__]), **start_values}.items():
+        setters[parameter](value)
+    shell.setup_experiment(start_time, stop_time, None)
+    shell.enter_initialization_mode()
+    shell.exit_initialization_mode()
+    return shell
 
 
 def run_direct(

@@ -26,7 +26,6 @@ from pendulum3d.controllers.registry import CONTROLLERS
 from pendulum3d.cosim.build import build_all
 from pendulum3d.cosim.master import (
     CHUNK_ROWS,
-    Limit,
     Master,
     MasterResult,
     StopInfo,
@@ -41,13 +40,9 @@ from pendulum3d.cosim.metrics import (
 )
 from pendulum3d.cosim.realtime import Pacer, RealtimeOptions, realtime_settings
 from pendulum3d.cosim.scenario import Scenario, load_scenario
-from pendulum3d.cosim.system import assemble, column_order, fall_limits
+from pendulum3d.cosim.system import assemble, column_order, fall_limits, remote_limits
 from pendulum3d.cosim.watchdog import EXIT_ABORTED, EXIT_TIMEOUT
 
-#: The model identifier of the bridge to a controller outside the process.
-BRIDGE = "RemoteController"
-#: The stop of a run whose remote controller stopped answering.
-REMOTE_LOST = "remote_lost"
 #: The columns the metrics read.
 METRIC_COLUMNS = (
     "time", "plant.psi", "plant.vartheta", "plant.x", "plant.y", "reference.r_x",
@@ -185,7 +180,7 @@ def run_scenario(
             step=scenario.step,
             algorithm=scenario.algorithm,
             output_interval=scenario.output_interval,
-            limits=fall_limits(scenario.fall_limit) + remote_limits(specs),
+            limits=fall_limits(scenario.fall_limit) + remote_limits(scenario.components),
             log=log,
             algebraic_loops="delay" if scenario.system is None else scenario.system.algebraic_loops,
             chunk_rows=chunk_rows,
@@ -344,18 +339,6 @@ def paced(scenario: Scenario, options: RealtimeOptions | None, start_time: float
             )
         pacer.stats.settings = {**applied, "not_applied": refused}
         yield pacer
-
-
-def remote_limits(specs) -> list[Limit]:
-    """The stop of a run whose remote controller (the RemoteController bridge) was lost:
-    its output ``lost`` turns 1 after the configured number of misses in a row."""
-    from pendulum3d.cosim.fmu_archive import model_description
-
-    return [
-        Limit(f"{spec.name}.lost", 0.5, f"remote controller of {spec.name} lost", REMOTE_LOST)
-        for spec in specs
-        if model_description(spec.path).coSimulation.modelIdentifier == BRIDGE
-    ]
 
 
 @contextmanager

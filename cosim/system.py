@@ -19,6 +19,9 @@ from pendulum3d.plant.model import STATE_NAMES
 INSTANCES = ("plant", "camera", "controller", "reference")
 #: Model identifier of our FMU for each instance; the controller's comes from its id.
 DEFAULT_FMUS = {"plant": "Pendulum3D", "camera": "Camera", "reference": "Reference"}
+#: Our bridge to a controller outside the process, in the controller's place when a
+#: scenario has a ``controller.remote`` section.
+REMOTE_CONTROLLER = "RemoteController"
 #: Gauss-Seidel order: the camera samples the plant at t before the plant steps, the
 #: controller acts on the measurements at t, the plant integrates [t, t + h] with the new
 #: voltages, the reference moves to t + h last so the controller sees r(t).
@@ -135,6 +138,16 @@ def share_parameters(components: dict, tables: dict[str, dict]) -> None:
 def fall_limits(fall_limit: float) -> list[Limit]:
     """The limits that end a run when the pendulum fell (``fall_limit`` [rad])."""
     return [Limit(angle, fall_limit, "the pendulum fell") for angle in FALL_ANGLES]
+
+
+def remote_limits(components: dict) -> list[Limit]:
+    """The limit that ends a run whose remote controller was lost (the bridge's output
+    ``lost`` turns 1 after its ``lost_after`` misses in a row): ``stop_reason:
+    remote_lost``; none for a controller in the process."""
+    controller = components.get("controller")
+    if controller is None or controller.model_identifier != REMOTE_CONTROLLER:
+        return []
+    return [Limit("controller.lost", 0.5, "the remote controller was lost", "remote_lost")]
 
 
 def camera_period(values: dict, step: float) -> float | None:

@@ -53,6 +53,7 @@ FMUS: dict[str, FmuSource] = {
         FmuSource("Camera", "pendulum3d_camera.py", ("camera", "plant")),
         FmuSource("Reference", "pendulum3d_reference.py", ("controllers",)),
         FmuSource("AngleFilter", "pendulum3d_angle_filter.py", ("camera",)),
+        FmuSource("RemoteController", "pendulum3d_remote_controller.py", ("remote",)),
         *(
             FmuSource(info.model_identifier, f"pendulum3d_{info.id}.py", ("controllers",), info)
             for info in CONTROLLERS.values()
@@ -81,6 +82,7 @@ def slave_classes() -> dict[str, type]:
     from pendulum3d.fmus.Pendulum3D.pendulum3d_plant import Pendulum3D
     from pendulum3d.fmus.Pid.pendulum3d_pid import Pid
     from pendulum3d.fmus.Reference.pendulum3d_reference import Reference
+    from pendulum3d.fmus.RemoteController.pendulum3d_remote_controller import RemoteController
     from pendulum3d.fmus.RobustTracking.pendulum3d_robust_tracking import RobustTracking
     from pendulum3d.fmus.StateFeedback.pendulum3d_state_feedback import StateFeedback
     from pendulum3d.fmus.StateFeedbackTracking.pendulum3d_state_feedback_tracking import (
@@ -93,6 +95,6 @@ def slave_classes() -> dict[str, type]:
     classes = (
         Pendulum3D, Camera, Reference, Pid, StateFeedback, FeedbackLinearization, Mrac,
         StateFeedbackTracking, MracTracking, RobustTracking, FeedbackLinearizationMrac, Mpc,
-        UniversalTracking, AngleFilter,
+        UniversalTracking, AngleFilter, RemoteController,
     )  # fmt: skip
     return {slave.__name__: slave for slave in classes}

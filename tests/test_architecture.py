@@ -23,8 +23,16 @@ PACKAGES = {
     "controllers": "pendulum3d.controllers",
     "fmus": "pendulum3d.fmus",
     "cosim": "pendulum3d.cosim",
+    "remote": "pendulum3d.remote",
 }
-MODELS = ("pendulum3d.plant", "pendulum3d.camera", "pendulum3d.controllers")
+#: Packages (and modules) that import no master and no FMU: the models and the wire
+#: format of the remote controller, which the bridge FMU bundles.
+MODELS = (
+    "pendulum3d.plant",
+    "pendulum3d.camera",
+    "pendulum3d.controllers",
+    "pendulum3d.remote.wire",
+)
 GLUE = ("pendulum3d.fmus.glue", "pendulum3d.fmus.controller")
 
 
@@ -63,7 +71,9 @@ def _shells() -> list[Path]:
     return [source.shell_path for source in FMUS.values()]
 
 
-@pytest.mark.parametrize("path", _files("plant", "camera", "controllers"), ids=str)
+@pytest.mark.parametrize(
+    "path", [*_files("plant", "camera", "controllers"), ROOT / "remote" / "wire.py"], ids=str
+)
 def test_models_import_no_master_no_fmu_no_benchmark(path):
     bad = sorted(
         name

@@ -186,7 +186,8 @@ def test_list_names_every_controller_and_fmu(capsys):
         assert f"  {controller} " in printed
     for identifier in FMUS:
         assert f"{identifier}.fmu" in printed
-    assert len(FMUS) == len(CONTROLLER_IDS) + 4  # plant, camera, reference, angle filter
+    # plant, camera, reference, angle filter, the bridge to a remote controller
+    assert len(FMUS) == len(CONTROLLER_IDS) + 5
 
 
 def test_build_into_a_folder_then_skips_what_is_current(tmp_path, capsys):

@@ -53,6 +53,7 @@ from pendulum3d.cosim.system import (
     DEFAULT_FALL_LIMIT_DEG,
     DEFAULT_FMUS,
     INSTANCES,
+    REMOTE_CONTROLLER,
     assemble,
     camera_period,
     interface_of,
@@ -126,9 +127,19 @@ def load_scenario(
         raise ScenarioError(*where, controller_id, f"one of {', '.join(CONTROLLERS)}")
     info = CONTROLLERS[controller_id]
     design = mapping(source, "controller.design", sections["controller"].pop("design", {}) or {})
+    remote = sections["controller"].pop("remote", None)
+    if remote is not None and (design or "fmu" in sections["controller"]):
+        key = "controller.design" if design else "controller.fmu"
+        raise ScenarioError(
+            source, key, design or sections["controller"]["fmu"],
+            "no such key with controller.remote (the remote controller runs the law)",
+        )  # fmt: skip
     controller_design, designed = designed_gains(source, info, design)
 
-    models = {**DEFAULT_FMUS, "controller": info.model_identifier}
+    models = {
+        **DEFAULT_FMUS,
+        "controller": info.model_identifier if remote is None else REMOTE_CONTROLLER,
+    }
     foreign = {
         instance: _foreign_path(source, instance, sections[instance]) for instance in INSTANCES
     }
@@ -143,6 +154,8 @@ def load_scenario(
         )
         tables[instance] = table
         values = _section(source, instance, sections[instance], table)
+        if instance == "controller" and remote is not None:
+            values = {**remote_values(source, remote, table), **values}
         if instance == "controller" and designed:
             missing = sorted(set(designed) - set(table))
             if missing:
@@ -266,6 +279,27 @@ def _generic_system(source, document, settings, controller, fmu_dir) -> Scenario
             for key in ("name", "stop_time", "step", "output_interval", "seed", "algorithm")
         },
     )
+
+
+def remote_values(source: str, section, table: dict[str, Parameter]) -> dict:
+    """``controller.remote`` as the bridge's parameters: ``host`` (default 127.0.0.1, this
+    computer), ``port``, ``deadline``, ``lost_after``; the host must resolve."""
+    import socket
+
+    section = mapping(source, "controller.remote", section or {})
+    values = {"host": "127.0.0.1", **section_values(source, "controller.remote", section, table)}
+    if not isinstance(values["host"], str) or not values["host"].strip():
+        raise ScenarioError(source, "controller.remote.host", values["host"], "a host name")
+    try:
+        socket.getaddrinfo(values["host"], None, type=socket.SOCK_DGRAM)
+    except socket.gaierror as error:
+        raise ScenarioError(
+            source, "controller.remote.host", values["host"],
+            f"a host name or address that resolves ({error.strerror})",
+        ) from None  # fmt: skip
+    if "port" in values and values["port"] != int(values["port"]):
+        raise ScenarioError(source, "controller.remote.port", values["port"], "a whole number")
+    return values
 
 
 def _settings(source: str, document: dict, stem: str) -> dict:
