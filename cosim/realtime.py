@@ -50,9 +50,13 @@ SPIN = 150e-6
 GC_EVERY = 1000
 #: ... in a step with at least this much slack before its deadline [s].
 GC_SLACK = 400e-6
-#: Lateness histogram: 1 µs bins up to this many µs; later starts go to the last bin (their
-#: maximum is kept exactly).
-HISTOGRAM_US = 100_000
+#: Lateness histogram: 1 µs bins below FINE_US, then 1 ms bins up to COARSE_MS; later
+#: starts go to the last bin (their maximum is kept exactly).  Fixed memory (110 000
+#: counts), however long the run.
+FINE_US = 10_000
+COARSE_MS = 100_000
+#: ``histogram[COARSE_OFFSET + m]`` counts the starts m ms late (m >= FINE_US / 1000).
+COARSE_OFFSET = FINE_US - FINE_US // 1000
 #: The percentiles of the lateness reported.
 PERCENTILES = (50.0, 99.0, 99.9)
 
@@ -92,14 +96,15 @@ class RealtimeOptions:
 class PacingStats:
     """What a paced run measured (filled by :class:`Pacer` while the run goes on).
 
-    Lateness in whole µs (``histogram[i]``: steps that started i µs after their deadline).
+    ``histogram[i]``: the steps that started i µs after their deadline (i < FINE_US), or
+    i - COARSE_OFFSET ms after it.
     """
 
     factor: float
     step: float
     spin: float
     collect_garbage: bool
-    histogram: list[int] = field(default_factory=lambda: [0] * (HISTOGRAM_US + 1))
+    histogram: list[int] = field(default_factory=lambda: [0] * (COARSE_OFFSET + COARSE_MS))
     max_lateness_ns: int = 0
     steps: int = 0
     overruns: int = 0
@@ -110,18 +115,21 @@ class PacingStats:
     settings: dict = field(default_factory=dict)
 
     def percentile_us(self, q: float) -> float | None:
-        """The ``q``-th percentile of the lateness [µs] (nearest rank, 1 µs bins)."""
+        """The ``q``-th percentile of the lateness [µs] (nearest rank; to the µs below
+        FINE_US, to the ms above, never above the maximum)."""
         total = sum(self.histogram)
         if total == 0:
             return None
-        rank = max(1, math.ceil(q / 100.0 * total))
-        seen = 0
-        for lateness_us, count in enumerate(self.histogram):
+        rank = max(1, math.ceil(q * total / 100.0 - 1e-9))  # 99.9 % of 1000: the 999th
+        seen, last = 0, len(self.histogram) - 1
+        for index, count in enumerate(self.histogram):
             seen += count
             if seen >= rank:
-                if lateness_us == HISTOGRAM_US:  # the overflow bin: the largest is known
+                if index < FINE_US:
+                    return float(index)
+                if index == last:  # beyond the histogram: the largest is known
                     return self.max_lateness_ns / 1e3
-                return float(lateness_us)
+                return min(1000.0 * (index - COARSE_OFFSET), self.max_lateness_ns / 1e3)
         raise AssertionError("unreachable: the ranks add up to total")
 
     def report(self) -> dict:
@@ -170,7 +178,8 @@ class Pacer:
         clock, sleep = time.perf_counter_ns, time.sleep
         period_ns = self.step * 1e9 / options.factor  # float: k * period_ns does not drift
         spin_ns = round(options.spin * 1e9)
-        last_bin = HISTOGRAM_US
+        fine, coarse_offset = FINE_US, COARSE_OFFSET
+        last_bin = len(histogram) - 1
         strict = options.strict or 0
         n_steps = self.n_steps
         collect = options.collect_garbage
@@ -202,7 +211,11 @@ class Pacer:
                 late = now - deadline
                 if late > stats.max_lateness_ns:
                     stats.max_lateness_ns = late
-                histogram[min(late // 1000, last_bin)] += 1
+                late_us = late // 1000
+                if late_us < fine:
+                    histogram[late_us] += 1
+                else:
+                    histogram[min(late_us // 1000 + coarse_offset, last_bin)] += 1
             advance(due, t)
             k += 1
             state["k"] = stats.steps = k

@@ -333,7 +333,7 @@ def paced(scenario: Scenario, options: RealtimeOptions | None, start_time: float
     with realtime_settings(options) as (applied, refused), pacer.garbage_kept_out():
         if refused:
             print(
-                f"cosim run: warning: not permitted, so not applied: {'; '.join(refused)}; "
+                f"cosim run: warning: real-time settings not applied: {'; '.join(refused)}; "
                 "the run goes on",
                 file=sys.stderr,
             )

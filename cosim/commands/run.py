@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -187,11 +188,13 @@ def realtime_options(args, section: dict | None):
     from pendulum3d.cosim.realtime import RealtimeOptions
     from pendulum3d.cosim.scenario import ScenarioError
 
+    usable = sorted(os.sched_getaffinity(0))
+    cpus = ", ".join(map(str, usable))
     checks = (
         ("--realtime", args.realtime, "a number > 0", lambda v: math.isfinite(v) and v > 0),
         ("--realtime-strict", args.realtime_strict, "a whole number >= 1", lambda v: v >= 1),
         ("--rt-priority", args.rt_priority, "a whole number 1-99", lambda v: 1 <= v <= 99),
-        ("--cpu", args.cpu, "a CPU of this machine (0, 1, ...)", lambda v: v >= 0),
+        ("--cpu", args.cpu, f"a CPU of this process ({cpus})", lambda v: v in usable),
     )
     for option, value, allowed, valid in checks:
         if value is not None and not valid(value):
