@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import socket
 import sys
 
@@ -32,10 +33,17 @@ def main(argv: list[str] | None = None) -> int:
         help="address to listen on (default 127.0.0.1: this computer only; 0.0.0.0 for "
         "every interface, to serve a master on another computer)",
     )  # fmt: skip
+    parser.add_argument(
+        "--rt-priority", type=int, metavar="N",
+        help="answer at SCHED_FIFO priority N (1-99) where permitted",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     prog = parser.prog
     if not 0 <= args.port <= 65535:
         print(f"{prog}: error: --port {args.port}: a port 0-65535", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+        print(f"{prog}: error: --rt-priority {args.rt_priority}: 1-99", file=sys.stderr)
         return EXIT_BAD_INPUT
     from pendulum3d.remote.server import RemoteServer
 
@@ -50,6 +58,15 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
+    if args.rt_priority is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+        except OSError as error:
+            print(
+                f"{prog}: warning: SCHED_FIFO priority {args.rt_priority} not applied "
+                f"({error.strerror}); serving at normal priority",
+                file=sys.stderr,
+            )
     host, port = server.address
     print(f"serving {args.controller} on {host}:{port}", flush=True)
     try:
