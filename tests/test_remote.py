@@ -230,6 +230,23 @@ def test_a_port_in_use_is_exit_2_with_one_line():
     )
 
 
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["--port", "70000"], "--port 70000: a port 0-65535"),
+        (["--rt-priority", "0"], "--rt-priority 0: 1-99"),
+        (["--bind", "no-such-host.invalid", "--port", "0"], "--bind no-such-host.invalid: "),
+    ],
+)
+def test_bad_remote_options_are_exit_2_with_one_line(arguments, message):
+    done = subprocess.run(
+        [sys.executable, "-m", "pendulum3d.remote", "pid", *arguments],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert len(done.stderr.strip().splitlines()) == 1 and message in done.stderr
+
+
 def test_a_bad_host_is_exit_2_with_one_line(tmp_path, capsys):
     scenario = tmp_path / "far.yaml"
     document = _scenario(50070, 0.1)
