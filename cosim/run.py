@@ -15,6 +15,7 @@ import math
 import sys
 import time as wall_clock
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,9 +32,10 @@ from pendulum3d.cosim.metrics import (
     default_window_start,
     metrics_of_blocks,
 )
+from pendulum3d.cosim.realtime import Pacer, RealtimeOptions, realtime_settings
 from pendulum3d.cosim.scenario import Scenario, load_scenario
 from pendulum3d.cosim.signals import deferred, reason_exit_code
-from pendulum3d.cosim.system import assemble, column_order, fall_limits
+from pendulum3d.cosim.system import assemble, column_order, fall_limits, remote_limits
 from pendulum3d.cosim.watchdog import EXIT_TIMEOUT
 
 #: The columns the metrics read.
@@ -98,6 +100,7 @@ def run_scenario(
     chunk_rows: int = CHUNK_ROWS,
     call_timeout: float | None = None,
     report: Callable[[RunResult], int] | None = None,
+    realtime: RealtimeOptions | None = None,
 ) -> RunResult:
     """Run a scenario through the FMUs and (optionally) write its result files.
 
@@ -130,6 +133,9 @@ def run_scenario(
         SIGHUP, ``call_timeout``), also inside an FMU call, the results so far are
         written and ``report(result)`` is called from the master's watchdog thread; it
         returns the exit code of the process, which then ends.
+    realtime : RealtimeOptions, optional
+        Pace the run by the wall clock (as ``--realtime``; default: the scenario's
+        ``realtime`` section, else not paced); metrics.json gets a ``realtime`` block.
 
     Raises
     ------
@@ -148,10 +154,12 @@ def run_scenario(
     if call_timeout is not None:
         scenario.call_timeout = call_timeout
         scenario.document["call_timeout"] = call_timeout
+    if realtime is None and scenario.realtime is not None:
+        realtime = RealtimeOptions(**scenario.realtime)
     if not scenario.default_loop:
         return run_system(
             scenario, out_dir=out_dir, fmu_dir=fmu_dir, progress=progress, profile=profile,
-            write=write, report=report,
+            write=write, report=report, realtime=realtime,
         )  # fmt: skip
     info = CONTROLLERS[scenario.controller_id]
     if info.problem != scenario.problem:
@@ -170,7 +178,7 @@ def run_scenario(
             step=scenario.step,
             algorithm=scenario.algorithm,
             output_interval=scenario.output_interval,
-            limits=fall_limits(scenario.fall_limit),
+            limits=fall_limits(scenario.fall_limit) + remote_limits(scenario.components),
             log=log,
             algebraic_loops="delay" if scenario.system is None else scenario.system.algebraic_loops,
             chunk_rows=chunk_rows,
@@ -179,11 +187,16 @@ def run_scenario(
 
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
     if not write:
-        result = master().run(scenario.stop_time, progress=callback, profile=profile)
+        with paced(scenario, realtime) as pacer:
+            result = master().run(
+                scenario.stop_time, progress=callback, profile=profile, pace=pacer
+            )
         columns = column_order(result.columns)
         metrics = run_metrics(
             scenario, columns, result.stop, result.steps, result.wall_time_s, result.profile
         )
+        if pacer is not None:
+            metrics["realtime"] = pacer.stats.report()
         return RunResult(
             scenario, columns, metrics, result.stop, None, result.profile, result.log, 1, labels
         )
@@ -203,9 +216,11 @@ def run_scenario(
         return _reported(run, report)
 
     try:
-        result = master(output.log).run(
-            scenario.stop_time, progress=callback, profile=profile, sink=output, on_abort=aborted
-        )
+        with paced(scenario, realtime) as output.pacer:
+            result = master(output.log).run(
+                scenario.stop_time, progress=callback, profile=profile, sink=output,
+                on_abort=aborted, pace=output.pacer,
+            )  # fmt: skip
         with deferred():
             run = output.finish(result)
             run.out_dir = staged.commit()
@@ -242,6 +257,7 @@ class RunOutput:
         self.plot = Decimated()
         self.log = LogFile(folder / "fmu.log")
         self.metrics: RunMetrics | None = None
+        self.pacer: Pacer | None = None  # a paced run's: its block goes into metrics.json
         self.order = np.empty(0, dtype=np.intp)
         self.metric_index: dict[str, int] = {}
 
@@ -290,6 +306,8 @@ class RunOutput:
             self.scenario, measured, result.stop, result.steps, result.wall_time_s,
             result.profile,
         )  # fmt: skip
+        if self.pacer is not None:
+            metrics["realtime"] = self.pacer.stats.report()
         write_metadata(self.folder, metrics, self.scenario.document)
         columns = self.plot.columns()
         if plot and self.plot_title is not None and columns["time"].size:
@@ -300,6 +318,29 @@ class RunOutput:
             self.scenario, columns, metrics, result.stop, None, result.profile, result.log,
             self.plot.stride,
         )  # fmt: skip
+
+
+@contextmanager
+def paced(scenario: Scenario, options: RealtimeOptions | None, start_time: float = 0.0):
+    """The :class:`pendulum3d.cosim.realtime.Pacer` of a run (None: not paced), with the
+    real-time settings applied and the garbage collector kept out while the block runs.
+
+    A setting that is not permitted is reported on one line and the run goes on.
+    """
+    if options is None:
+        yield None
+        return
+    n_steps = round((scenario.stop_time - start_time) / scenario.step)
+    pacer = Pacer(scenario.step, n_steps, options)
+    with realtime_settings(options) as (applied, refused), pacer.garbage_kept_out():
+        if refused:
+            print(
+                f"cosim run: warning: real-time settings not applied: {'; '.join(refused)}; "
+                "the run goes on",
+                file=sys.stderr,
+            )
+        pacer.stats.settings = {**applied, "not_applied": refused}
+        yield pacer
 
 
 def our_fmus(scenario: Scenario, fmu_dir: Path | str | None = None) -> dict[str, Path]:
@@ -332,6 +373,7 @@ def run_system(
     instances=None,
     connections=None,
     report: Callable[[RunResult], int] | None = None,
+    realtime: RealtimeOptions | None = None,
 ) -> RunResult:
     """Run a system that is not the loop (``system.loop: none``, an SSP file), from the
     scenario's start time to its stop time.
@@ -383,6 +425,8 @@ def run_system(
             "wall_time_s": wall_time,
             "realtime_factor": simulated / wall_time if wall_time > 0 else math.inf,
         }
+        if pacer is not None:
+            metrics["realtime"] = pacer.stats.report()
         destination = None
         if staged is not None:
             log.close()
@@ -400,11 +444,13 @@ def run_system(
         return _reported(finish(result), report)
 
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
+    pacer = None
     try:
-        result = master.run(
-            scenario.stop_time, start_time=scenario.start_time, progress=callback,
-            profile=profile, on_abort=aborted,
-        )  # fmt: skip
+        with paced(scenario, realtime, scenario.start_time) as pacer:
+            result = master.run(
+                scenario.stop_time, start_time=scenario.start_time, progress=callback,
+                profile=profile, on_abort=aborted, pace=pacer,
+            )  # fmt: skip
         return finish(result)
     except BaseException:
         if staged is not None:
@@ -479,8 +525,8 @@ def metrics_json(
 
     ``stop_reason`` is the kind of stop (``limit``, ``nan``, ``fmu_error``,
     ``fmu_terminated`` (an FMU asked to end: a complete run), ``interrupted``,
-    ``aborted``, ``terminated``, ``hangup``, ``fmu_timeout``, ``output_error``; None for a
-    complete run) and
+    ``aborted``, ``terminated``, ``hangup``, ``fmu_timeout``, ``output_error``,
+    ``deadline`` (a paced run's overruns), ``remote_lost``; None for a complete run) and
     ``stop_message`` says what happened.
     """
     fell = stop is not None and stop.kind == "limit"

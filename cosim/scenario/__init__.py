@@ -43,6 +43,7 @@ from pendulum3d.cosim.scenario.schema import (
     number,
     plant_initial,
     read_document,
+    realtime_section,
     scenario_file,
     section_values,
     unknown_key,
@@ -52,6 +53,7 @@ from pendulum3d.cosim.system import (
     DEFAULT_FALL_LIMIT_DEG,
     DEFAULT_FMUS,
     INSTANCES,
+    REMOTE_CONTROLLER,
     assemble,
     camera_period,
     interface_of,
@@ -126,9 +128,19 @@ def load_scenario(
         raise ScenarioError(*where, controller_id, f"one of {', '.join(CONTROLLERS)}")
     info = CONTROLLERS[controller_id]
     design = mapping(source, "controller.design", sections["controller"].pop("design", {}) or {})
+    remote = sections["controller"].pop("remote", None)
+    if remote is not None and (design or "fmu" in sections["controller"]):
+        key = "controller.design" if design else "controller.fmu"
+        raise ScenarioError(
+            source, key, design or sections["controller"]["fmu"],
+            "no such key with controller.remote (the remote controller runs the law)",
+        )  # fmt: skip
     controller_design, designed = designed_gains(source, info, design)
 
-    models = {**DEFAULT_FMUS, "controller": info.model_identifier}
+    models = {
+        **DEFAULT_FMUS,
+        "controller": info.model_identifier if remote is None else REMOTE_CONTROLLER,
+    }
     foreign = {
         instance: _foreign_path(source, instance, sections[instance]) for instance in INSTANCES
     }
@@ -143,6 +155,8 @@ def load_scenario(
         )
         tables[instance] = table
         values = _section(source, instance, sections[instance], table)
+        if instance == "controller" and remote is not None:
+            values = {**remote_values(source, remote, table), **values}
         if instance == "controller" and designed:
             missing = sorted(set(designed) - set(table))
             if missing:
@@ -177,6 +191,7 @@ def load_scenario(
 
     window_start = settings.pop("window_start")
     call_timeout = settings.pop("call_timeout")
+    realtime = settings.pop("realtime")
     resolved = _resolved(document, settings)
     resolved["controller"] = {"name": controller_id, **dict(document.get("controller") or {})}
     resolved["controller"]["name"] = controller_id
@@ -186,6 +201,7 @@ def load_scenario(
         fall_limit=math.radians(settings["fall_limit_deg"]),
         window_start=window_start,
         call_timeout=call_timeout,
+        realtime=realtime,
         controller_id=controller_id,
         controller_design=controller_design,
         components=components,
@@ -255,11 +271,13 @@ def _generic_system(source, document, settings, controller, fmu_dir) -> Scenario
         raise ScenarioError(source, "system.instances", None, "at least one instance")
     _check_assembly(source, {}, built, system)
     window_start = settings.pop("window_start")
+    realtime = settings.pop("realtime")
     return Scenario(
         source=source,
         description=document.get("description", ""),
         fall_limit=math.radians(settings["fall_limit_deg"]),
         window_start=window_start,
+        realtime=realtime,
         controller_id=None,
         controller_design={},
         components={},
@@ -287,6 +305,27 @@ def _resolved(document: dict, settings: dict) -> dict:
     if "start_time" not in document:
         del resolved["start_time"]
     return resolved
+
+
+def remote_values(source: str, section, table: dict[str, Parameter]) -> dict:
+    """``controller.remote`` as the bridge's parameters: ``host`` (default 127.0.0.1, this
+    computer), ``port``, ``deadline``, ``lost_after``; the host must resolve."""
+    import socket
+
+    section = mapping(source, "controller.remote", section or {})
+    values = {"host": "127.0.0.1", **section_values(source, "controller.remote", section, table)}
+    if not isinstance(values["host"], str) or not values["host"].strip():
+        raise ScenarioError(source, "controller.remote.host", values["host"], "a host name")
+    try:
+        socket.getaddrinfo(values["host"], None, type=socket.SOCK_DGRAM)
+    except socket.gaierror as error:
+        raise ScenarioError(
+            source, "controller.remote.host", values["host"],
+            f"a host name or address that resolves ({error.strerror})",
+        ) from None  # fmt: skip
+    if "port" in values and values["port"] != int(values["port"]):
+        raise ScenarioError(source, "controller.remote.port", values["port"], "a whole number")
+    return values
 
 
 def _settings(source: str, document: dict, stem: str) -> dict:
@@ -355,6 +394,9 @@ def _settings(source: str, document: dict, stem: str) -> dict:
         "fall_limit_deg": fall_limit_deg,
         "window_start": window_start,
         "call_timeout": call_timeout,
+        "realtime": (
+            realtime_section(source, document["realtime"]) if "realtime" in document else None
+        ),
     }
 
 

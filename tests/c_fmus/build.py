@@ -208,6 +208,16 @@ MODELS = {
         ),
         experiment=(0.0, 3.0, 0.1),
     ),
+    "CSleep": CModel(
+        "sleep.c",
+        (
+            Var("y", 0, "Real", "output"),
+            Var("work", 1, "Real", "parameter", 0.0, "s"),
+            Var("from", 2, "Real", "parameter", 0.0, "s"),
+            Var("until", 3, "Real", "parameter", 1e300, "s"),
+        ),
+        versions=("2.0",),
+    ),
 }
 
 
