@@ -73,6 +73,12 @@ __all__ = [
 ]
 
 
+#: The settings every Scenario takes as they are (the loop's and a system's).
+_SCENARIO_SETTINGS = (
+    "name", "start_time", "stop_time", "step", "output_interval", "seed", "algorithm",
+)  # fmt: skip
+
+
 def load_scenario(
     scenario: Path | str | dict,
     *,
@@ -207,18 +213,7 @@ def load_scenario(
         components=components,
         document=resolved,
         system=system,
-        **{
-            key: settings[key]
-            for key in (
-                "name",
-                "start_time",
-                "stop_time",
-                "step",
-                "output_interval",
-                "seed",
-                "algorithm",
-            )
-        },
+        **{key: settings[key] for key in _SCENARIO_SETTINGS},
     )
 
 
@@ -283,18 +278,7 @@ def _generic_system(source, document, settings, controller, fmu_dir) -> Scenario
         components={},
         document=_resolved(document, settings),
         system=system,
-        **{
-            key: settings[key]
-            for key in (
-                "name",
-                "start_time",
-                "stop_time",
-                "step",
-                "output_interval",
-                "seed",
-                "algorithm",
-            )
-        },
+        **{key: settings[key] for key in _SCENARIO_SETTINGS},
     )
 
 

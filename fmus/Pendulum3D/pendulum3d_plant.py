@@ -157,6 +157,11 @@ class Pendulum3D(ModelSlave):
         self._publish()
 
     def _publish(self) -> None:
+        """The states and the ball's position; the identified drive counts the cart itself."""
+        self._publish_state()
+        self.x_motor, self.y_motor = self.x, self.y
+
+    def _publish_state(self) -> None:
         (
             self.psi,
             self.psi_dot,
@@ -168,22 +173,11 @@ class Pendulum3D(ModelSlave):
             self.y_dot,
         ) = self.model.state
         self.ball_X, self.ball_Y, self.ball_Z = self.model.ball_position()
-        self.x_motor, self.y_motor = self.x, self.y
 
     def _publish_drive(self) -> None:
         """The states and the drive's outputs of a stepper or servo plant."""
+        self._publish_state()
         model = self.model
-        (
-            self.psi,
-            self.psi_dot,
-            self.x,
-            self.x_dot,
-            self.vartheta,
-            self.vartheta_dot,
-            self.y,
-            self.y_dot,
-        ) = model.state
-        self.ball_X, self.ball_Y, self.ball_Z = model.ball_position()
         self.x_motor, self.y_motor = model.counted_position()
         self.i_x, self.i_y = model.currents()
         lost = model.lost_steps
