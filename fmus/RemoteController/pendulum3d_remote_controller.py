@@ -83,6 +83,7 @@ class RemoteController(ModelSlave):
 
     def exit_initialization_mode(self):
         self._socket = None
+        self._failure = None
         self._sequence = OPEN
         self._in_row = 0
         self._request = bytearray(REQUEST.size)
@@ -111,19 +112,16 @@ class RemoteController(ModelSlave):
             )
 
     def _fail(self, reason: str) -> None:
-        """Initialisation failed: say why; every step is refused (an exception here would
-        be fmi2Fatal in pythonfmu, which leaves the importer no clean way out)."""
-        message = f"at initialisation: {reason}"
-        self.log(message, Fmi2Status.error)
-
-        def refuse(current_time: float, step_size: float) -> bool:
-            self.log(f"doStep at t = {current_time:.6g} s refused: {message}", Fmi2Status.error)
-            return False
-
-        self.do_step = refuse  # an instance attribute: pythonfmu calls it from now on
+        """Initialisation failed: say why; the first step then fails with it (fmi2Error), so
+        that the importer stops cleanly (an exception here would be fmi2Fatal in
+        pythonfmu's binary, which leaves the importer no clean way out)."""
+        self._failure = f"at initialisation: {reason}"
+        self.log(self._failure, Fmi2Status.error)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._socket is None:
+            if self._failure is not None:
+                raise RuntimeError(self._failure)
             return True
         self._sequence += 1
         REQUEST.pack_into(
