@@ -116,7 +116,8 @@ def source_digest(source: FmuSource) -> str:
     header = (
         f"pythonfmu {pythonfmu.__version__}\n"
         f"libpython {native.libpython()} compiler {native.c_compiler() is not None}\n"
-        f"blas kernels {' '.join(sorted(set(kernels.loaded_kernels().values())))}\n"
+        f"blas kernels {' '.join(sorted(set(kernels.loaded_kernels().values())))} "
+        f"threads {os.environ.get('OPENBLAS_NUM_THREADS')}\n"
     )
     files = [(source.shell_path, Path(source.shell)), *_bundled(source)]
     files += [

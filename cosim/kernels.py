@@ -11,17 +11,18 @@ Through the camera's pixel quantisation those differences grow into other trajec
 
 So every process of the package loads OpenBLAS with one fixed kernel set,
 :data:`KERNELS`, which every x86-64 CPU that NumPy 2 supports can run (x86-64-v2,
-SSE4.2).  The matrices of this package are at most a few dozen rows, so the kernels' speed
-does not show (``cosim bench``).  The choice is made by the environment variable
-``OPENBLAS_CORETYPE``, which OpenBLAS reads once, when it is loaded: :func:`pin` must run
-before NumPy is imported, and ``pendulum3d.cosim`` calls it first of all.  Child
-processes (study workers, checks) inherit it.
+SSE4.2), and one thread, :data:`THREADS` (the thread count changes the last bits as
+well).  The matrices of this package are at most a few dozen rows, so neither shows in
+the speed (``cosim bench``).  The choice is made by the environment variables
+``OPENBLAS_CORETYPE`` and ``OPENBLAS_NUM_THREADS``, which OpenBLAS reads once, when it is
+loaded: :func:`pin` must run before NumPy is imported, and ``pendulum3d.cosim`` calls it
+first of all.  Child processes (study workers, checks) inherit them.
 
 NumPy's own SIMD loops, OpenCV's SIMD dispatch and glibc's libm variants were measured
 and change no number of this package (docs/testing.md); they are left as the CPU selects.
 
-``PENDULUM3D_NATIVE_BLAS=1`` keeps the CPU's own kernels (faster for large matrices in the
-same process, at the price of machine-dependent last bits).
+``PENDULUM3D_NATIVE_BLAS=1`` keeps the CPU's own kernels and threads (faster for large
+matrices in the same process, at the price of machine-dependent last bits).
 
 This module imports nothing but the standard library (it runs before NumPy) and is also a
 pytest plugin: ``-p pendulum3d.cosim.kernels`` loads it before the plugins that import
@@ -38,7 +39,12 @@ from functools import cache
 
 #: The OpenBLAS kernel set of every process of the package on x86-64 (x86-64-v2).
 KERNELS = "Nehalem"
-#: Set (to anything but 0 or empty) to keep the CPU's own kernels.
+#: OpenBLAS's threads in every process of the package: one.  The thread count changes the
+#: last bits too (robust_tracking's law in a process with OPENBLAS_NUM_THREADS=1, as a Dask
+#: worker's environment has it, against the default of one thread per core: 12 columns of
+#: 3 s of circle_ramp differ), and the default depends on the machine's cores.
+THREADS = "1"
+#: Set (to anything but 0 or empty) to keep the CPU's own kernels and thread count.
 NATIVE_VARIABLE = "PENDULUM3D_NATIVE_BLAS"
 #: Names under which the OpenBLAS builds of NumPy, SciPy and Linux distributions report
 #: their kernel set.
@@ -61,12 +67,13 @@ def applies() -> bool:
 
 
 def pin() -> None:
-    """Make OpenBLAS load :data:`KERNELS` in this process and its children.
+    """Make OpenBLAS load :data:`KERNELS` with :data:`THREADS` in this process and its children.
 
     Without effect on a library already loaded: call it before NumPy is imported.
     """
     if applies():
         os.environ["OPENBLAS_CORETYPE"] = KERNELS
+        os.environ["OPENBLAS_NUM_THREADS"] = THREADS
 
 
 def loaded_kernels() -> dict[str, str]:

@@ -3,9 +3,11 @@
 NumPy's and SciPy's OpenBLAS, NumPy's own SIMD loops, OpenCV and glibc's libm each choose
 their kernels from the CPU they run on, and each can be told to choose as an older CPU
 would (``OPENBLAS_CORETYPE``, ``NPY_DISABLE_CPU_FEATURES``, ``OPENCV_CPU_DISABLE``,
-``GLIBC_TUNABLES``).  A short image-camera scenario is built and run in a fresh process
-under each such setting, FMUs included (the build designs the gains), and every recorded
-column must have the same SHA-256 as the run with the CPU's own choice.
+``GLIBC_TUNABLES``); OpenBLAS's thread count follows the machine's cores
+(``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS``).  A short image-camera scenario is built
+and run in a fresh process under each such setting, FMUs included (the build designs the
+gains), and every recorded column must have the same SHA-256 as the run with the CPU's
+own choice.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ from pendulum3d.cosim.results import read_mat
 from tests.golden import digest
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "tilted.yaml"
-#: The tilted scenario's image camera and calibration, with a design-heavy law and MPC.
-CONTROLLERS = ("state_feedback", "mpc")
+#: The tilted scenario's image camera and calibration, with design-heavy laws and MPC.
+CONTROLLERS = ("state_feedback", "robust_tracking", "mpc")
 STOP_TIME = "1.5"
 
 
@@ -60,6 +62,9 @@ def _numpy_dispatch() -> list[str]:
 def _settings() -> dict[str, dict[str, str]]:
     settings = {f"OPENBLAS_CORETYPE={k}": {"OPENBLAS_CORETYPE": k} for k in _openblas_kernels()}
     settings["OPENBLAS_L2_SIZE=256"] = {"OPENBLAS_L2_SIZE": "256"}
+    for threads in ("1", "2"):  # one per core by default; a Dask worker sets 1
+        settings[f"OPENBLAS_NUM_THREADS={threads}"] = {"OPENBLAS_NUM_THREADS": threads}
+    settings["OMP_NUM_THREADS=1"] = {"OMP_NUM_THREADS": "1"}
     dispatch = _numpy_dispatch()
     for newest in range(len(dispatch)):  # the newest first, then down to the baseline
         disabled = " ".join(dispatch[newest:])
