@@ -243,7 +243,26 @@ def read_csv_columns(path) -> dict:
     return {name: data[:, j] for j, name in enumerate(rows[0])}
 
 
-@pytest.mark.parametrize("name", sorted(path.stem for path in SCENARIOS.glob("*.yaml")))
+#: Shipped scenarios that need a process outside the run (a remote controller serving the
+#: bridge, docs/realtime.md): without one they stop at t = 0 with nothing to animate.
+NEEDS_A_REMOTE = ("remote_controller",)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(
+            stem,
+            marks=pytest.mark.skip(
+                reason="needs a remote controller process (tests/test_remote.py runs it); "
+                "the animation reads its results as any other run's"
+            ),
+        )
+        if stem in NEEDS_A_REMOTE
+        else stem
+        for stem in sorted(path.stem for path in SCENARIOS.glob("*.yaml"))
+    ],
+)
 def test_every_shipped_scenario_animates(name, tmp_path_factory):
     """The first 0.2 s of each shipped scenario (the tilted table and camera, the filter
     system, friction): the ball where it projects, the camera's frame in its panel."""
