@@ -142,7 +142,9 @@ def test_a_signal_keeps_the_results_and_exits_128_plus_it(
         rows = list(csv.reader(file))
     assert len(rows) > 2 and all(len(row) == len(rows[0]) for row in rows)  # none truncated
     assert float(rows[-1][0]) <= metrics["simulated_time_s"] + 1e-9
-    assert float(rows[-1][0]) >= metrics["simulated_time_s"] - 0.01  # every 10 ms up to then
+    # every 10 ms up to then: the last row at most one interval (and the rounding of
+    # simulated_time_s, steps x 1 ms) before the instant the signal stopped the loop
+    assert float(rows[-1][0]) >= metrics["simulated_time_s"] - 0.01 - 1e-9
     assert (out / MARKER).is_file() and not list(tmp_path.glob(".out.*"))  # swapped in
     assert processes.wait_until_gone(10.0) == []
 
