@@ -136,6 +136,17 @@ def processes(monkeypatch) -> Processes:
     tracker.kill()
 
 
+@pytest.fixture
+def hangup_by_default():
+    """SIGHUP at its default disposition for the test and the processes it starts, as in
+    a terminal.  Under ``nohup``, or a runner that ignores SIGHUP, pytest and every child
+    inherit SIG_IGN, and the package rightly leaves an ignored SIGHUP ignored: a test that
+    sends SIGHUP would then measure the runner's setting, not the package."""
+    previous = signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    yield
+    signal.signal(signal.SIGHUP, previous)
+
+
 def pytest_configure(config):
     """Tag the session's processes; a SIGTERM to pytest (a CI timeout) kills them first
     (not under mutmut, which runs pytest inside its own process).

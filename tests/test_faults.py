@@ -109,7 +109,7 @@ def test_fallen_pendulum_exit_0_with_warning_and_results(tmp_path, capsys):
     ],
 )
 def test_a_signal_keeps_the_results_and_exits_128_plus_it(
-    tmp_path, processes, signum, code, reason, text
+    tmp_path, processes, hangup_by_default, signum, code, reason, text
 ):
     """The signal once the loop runs (its first ``--progress`` line): the rows so far in
     the swapped-in folder, one line on stderr, 128 + the signal, no process left."""

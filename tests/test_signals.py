@@ -52,7 +52,7 @@ def test_an_ignored_sighup_stays_ignored():
         signal.signal(signal.SIGHUP, previous)
 
 
-def test_the_loop_flag_keeps_the_first_signal():
+def test_the_loop_flag_keeps_the_first_signal(hangup_by_default):
     flag = signals.StopFlag()
     try:
         assert flag.installed and not flag.requested

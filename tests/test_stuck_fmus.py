@@ -146,7 +146,7 @@ def test_second_ctrl_c_aborts_inside_the_stuck_call(tmp_path, stuck_fmu):
     [(signal.SIGTERM, 143, "terminated", "SIGTERM"), (signal.SIGHUP, 129, "hangup", "SIGHUP")],
 )
 def test_sigterm_and_sighup_end_the_stuck_call_at_once(
-    tmp_path, stuck_fmu, processes, signum, code, reason, name
+    tmp_path, stuck_fmu, processes, hangup_by_default, signum, code, reason, name
 ):
     """As a service manager ends it: one signal, the results so far, 128 + the signal."""
     process, out = _start(tmp_path, stuck_fmu)
