@@ -108,7 +108,11 @@ def test_in_lockstep_the_bridge_equals_the_in_process_controller_to_the_last_bit
 
 
 def test_paced_at_factor_1_the_remote_keeps_the_pendulum_up(python_remote, tmp_path):
-    document = {**_scenario(python_remote, 2.0, deadline=0.0005), "realtime": {"factor": 1.0}}
+    # lost only after 1 s of replies missed in a row: on a loaded machine the scheduler can
+    # hold the remote process for several 1 ms steps (lost_after: 5 stopped a run at 1.45 s
+    # under a load of 8 on 2 cores), and held voltages over a few ms keep the pendulum up
+    remote = {"deadline": 0.0005, "lost_after": 1000}
+    document = {**_scenario(python_remote, 2.0, **remote), "realtime": {"factor": 1.0}}
     result = run_scenario(document, out_dir=tmp_path / "paced")
     assert result.stop is None and not result.metrics["fell"]
     block = result.metrics["realtime"]
