@@ -50,7 +50,9 @@ FMUS: dict[str, FmuSource] = {
     source.model_identifier: source
     for source in (
         FmuSource("Pendulum3D", "pendulum3d_plant.py", ("plant",)),
+        FmuSource("DoublePendulum3D", "pendulum3d_double_plant.py", ("plant",)),
         FmuSource("Camera", "pendulum3d_camera.py", ("camera", "plant")),
+        FmuSource("DoubleCamera", "pendulum3d_double_camera.py", ("camera", "plant")),
         FmuSource("Reference", "pendulum3d_reference.py", ("controllers",)),
         FmuSource("AngleFilter", "pendulum3d_angle_filter.py", ("camera",)),
         FmuSource("RemoteController", "pendulum3d_remote_controller.py", ("remote",)),
@@ -70,6 +72,8 @@ def slave_classes() -> dict[str, type]:
     """
     from pendulum3d.fmus.AngleFilter.pendulum3d_angle_filter import AngleFilter
     from pendulum3d.fmus.Camera.pendulum3d_camera import Camera
+    from pendulum3d.fmus.DoubleCamera.pendulum3d_double_camera import DoubleCamera
+    from pendulum3d.fmus.DoublePendulum3D.pendulum3d_double_plant import DoublePendulum3D
     from pendulum3d.fmus.FeedbackLinearization.pendulum3d_feedback_linearization import (
         FeedbackLinearization,
     )
@@ -95,6 +99,7 @@ def slave_classes() -> dict[str, type]:
     classes = (
         Pendulum3D, Camera, Reference, Pid, StateFeedback, FeedbackLinearization, Mrac,
         StateFeedbackTracking, MracTracking, RobustTracking, FeedbackLinearizationMrac, Mpc,
-        UniversalTracking, AngleFilter, RemoteController,
+        UniversalTracking, AngleFilter, RemoteController, DoublePendulum3D,
+        DoubleCamera,
     )  # fmt: skip
     return {slave.__name__: slave for slave in classes}
