@@ -9,6 +9,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from pendulum3d.controllers.double_state_feedback import (
+    DoubleStateFeedbackLaw,
+    design_double_state_feedback,
+)
 from pendulum3d.controllers.feedback_linearization import (
     FeedbackLinearizationLaw,
     FeedbackLinearizationMracLaw,
@@ -55,6 +59,10 @@ class ControllerInfo:
         The control problem of 4.2 the controller was designed for.
     title : str
         Human-readable name as in the thesis's figure legends.
+    plant : str
+        Model identifier of the plant FMU the controller balances: ``Pendulum3D``, or
+        ``DoublePendulum3D`` for the double pendulum's controllers, whose law's ``step``
+        takes the upper link's angles ``psi_2, vartheta_2`` after ``vartheta``.
     """
 
     id: str
@@ -64,6 +72,7 @@ class ControllerInfo:
     section: str
     problem: str
     title: str
+    plant: str = "Pendulum3D"
 
 
 CONTROLLERS: dict[str, ControllerInfo] = {
@@ -134,6 +143,16 @@ CONTROLLERS: dict[str, ControllerInfo] = {
             "4.1.3",
             "tracking",
             "Universal Tracking",
+        ),
+        ControllerInfo(
+            "double_state_feedback",
+            "DoubleStateFeedback",
+            design_double_state_feedback,
+            DoubleStateFeedbackLaw,
+            "6.2",
+            "regulation",
+            "Double State Feedback",
+            "DoublePendulum3D",
         ),
     )
 }

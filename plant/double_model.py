@@ -365,42 +365,6 @@ def linearize(
     return A, B
 
 
-def upright_matrices(p: DoublePendulumParameters) -> tuple[np.ndarray, np.ndarray]:
-    """Exact linearisation about the upright equilibrium with level table and camera.
-
-    Per axis (``psi`` with ``x``, ``vartheta`` with ``y``) the linearised equations are
-    ``a_1 + mu r a_2 = g/l_1 phi_1 - c/l_1`` and ``a_1 + r a_2 = g/l_1 phi_2 - c/l_1``
-    with ``r = l_2/l_1``, ``a_i`` the angular accelerations, ``phi_i`` the angles and
-    ``c`` the cart acceleration of (3.37)/(3.38).
-
-    Returns
-    -------
-    A : ndarray, shape (12, 12)
-    B : ndarray, shape (12, 2)
-        Without friction and inclinations; :func:`linearize` gives the general case.
-    """
-    mu, r, w = p.M_2 / (p.M_1 + p.M_2), p.l_2 / p.l_1, p.g / p.l_1
-    # [[1, mu r], [1, r]] [a_1, a_2] = w [phi_1, phi_2] - c / l_1 [1, 1]
-    det = r - mu * r
-    inverse = np.array([[r, -mu * r], [-1.0, 1.0]]) / det
-    A = np.zeros((12, 12))
-    B = np.zeros((12, 2))
-    for (angle_1, angle_2, position), tau, K, column in (
-        ((0, 8, 2), p.tau_x, p.K_x, 0),
-        ((4, 10, 6), p.tau_y, p.K_y, 1),
-    ):
-        A[angle_1, angle_1 + 1] = A[angle_2, angle_2 + 1] = A[position, position + 1] = 1.0
-        A[position + 1, position + 1] = -1.0 / tau  # (3.37)/(3.38)
-        B[position + 1, column] = K / tau
-        cart = inverse @ np.array([-1.0, -1.0]) / p.l_1
-        for row, target in enumerate((angle_1 + 1, angle_2 + 1)):
-            A[target, angle_1] = w * inverse[row, 0]
-            A[target, angle_2] = w * inverse[row, 1]
-            A[target, position + 1] = cart[row] * (-1.0 / tau)
-            B[target, column] = cart[row] * K / tau
-    return A, B
-
-
 def _rk4_step(acc: Accelerations, q: list[float], v: list[float], V_x, V_y, dt: float) -> None:
     """One classical RK4 step of ``q' = v``, ``v' = acc(q, v)`` in place (six coordinates
     ``psi, x, vartheta, y, psi_2, vartheta_2``; ``x``, ``y`` do not enter ``acc``)."""

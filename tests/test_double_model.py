@@ -8,6 +8,7 @@ import random
 import numpy as np
 import pytest
 
+from pendulum3d.controllers.double_linear_model import DoubleNominalPlant, double_plant_matrices
 from pendulum3d.plant.double_model import (
     STATE_NAMES,
     DoublePendulumModel,
@@ -16,7 +17,6 @@ from pendulum3d.plant.double_model import (
     derivatives,
     energy,
     linearize,
-    upright_matrices,
 )
 from pendulum3d.plant.model import PendulumModel, PendulumParameters
 
@@ -140,7 +140,7 @@ def test_energy_is_conserved_without_friction_input_and_cart_motion():
 def test_linearisation_matches_finite_differences_and_the_exact_upright_model():
     p = DoublePendulumParameters()
     A, B = linearize(p)
-    A_exact, B_exact = upright_matrices(p)
+    A_exact, B_exact = double_plant_matrices(DoubleNominalPlant())
     np.testing.assert_allclose(A, A_exact, atol=1e-6)
     np.testing.assert_allclose(B, B_exact, atol=1e-8)
     # finite differences at a tilted, moving point of an inclined table, step 1e-4

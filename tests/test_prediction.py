@@ -241,9 +241,13 @@ def _outputs(shell, inputs) -> list[tuple[float, float]]:
     return outputs
 
 
-#: The laws whose state comes from the estimators (4.48): all but the MPC, whose model holds
-#: the camera's delay itself.
-ESTIMATED = [controller for controller in CONTROLLERS if controller != "mpc"]
+#: The single pendulum's laws whose state comes from the estimators (4.48): all but the MPC,
+#: whose model holds the camera's delay itself.
+ESTIMATED = [
+    controller
+    for controller, info in CONTROLLERS.items()
+    if controller != "mpc" and info.plant == "Pendulum3D"
+]
 
 
 @pytest.mark.parametrize("controller", ESTIMATED)
