@@ -41,8 +41,14 @@ class ControllerRun:
 
 
 def default_controllers(scenario: Scenario) -> list[str]:
-    """The controllers designed for the scenario's problem (regulation or tracking)."""
-    return [cid for cid, info in CONTROLLERS.items() if info.problem == scenario.problem]
+    """The controllers designed for the scenario's problem (regulation or tracking) and
+    for its plant (the single or the double pendulum)."""
+    plant = CONTROLLERS[scenario.controller_id].plant
+    return [
+        cid
+        for cid, info in CONTROLLERS.items()
+        if info.problem == scenario.problem and info.plant == plant
+    ]
 
 
 def _comparison_table(scenario: Scenario, columns: dict, metrics: dict) -> dict:

@@ -206,6 +206,9 @@ class RunMetrics:
         )
         self._maximum("psi", psi)
         self._maximum("vartheta", vartheta)
+        if "plant.psi_2" in columns:  # the double pendulum's upper link
+            self._maximum("psi_2", columns["plant.psi_2"] - self.theta)
+            self._maximum("vartheta_2", columns["plant.vartheta_2"] - self.gamma)
         if "plant.lost_steps" in columns:  # a stepper drive's count, the last row's
             self.lost_steps = float(columns["plant.lost_steps"][-1])
         high = self._high_passed(psi, vartheta)
@@ -299,6 +302,9 @@ class RunMetrics:
             ),
             "lost_steps": math.nan if self.lost_steps is None else self.lost_steps,
         }
+        for name in ("psi_2", "vartheta_2"):
+            if name in self.maxima:
+                metrics[f"max_abs_{name}_deg"] = self.maxima[name] * DEG
         if self.has_camera:
             metrics["rms_measurement_error_psi_deg"] = rms(self.sums["measurement_psi"]) * DEG
             metrics["rms_measurement_error_vartheta_deg"] = (

@@ -42,7 +42,7 @@ from pendulum3d.cosim.watchdog import EXIT_TIMEOUT
 METRIC_COLUMNS = (
     "time", "plant.psi", "plant.vartheta", "plant.x", "plant.y", "reference.r_x",
     "reference.r_y", "controller.V_x", "controller.V_y", "camera.psi", "camera.vartheta",
-    "plant.lost_steps",
+    "plant.lost_steps", "plant.psi_2", "plant.vartheta_2",
 )  # fmt: skip
 
 
@@ -178,7 +178,8 @@ def run_scenario(
             step=scenario.step,
             algorithm=scenario.algorithm,
             output_interval=scenario.output_interval,
-            limits=fall_limits(scenario.fall_limit) + remote_limits(scenario.components),
+            limits=fall_limits(scenario.fall_limit, scenario.components)
+            + remote_limits(scenario.components),
             log=log,
             algebraic_loops="delay" if scenario.system is None else scenario.system.algebraic_loops,
             chunk_rows=chunk_rows,

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pendulum3d.cosim.master import Connection, InstanceSpec, Limit, SystemDefinitionError
+from pendulum3d.plant.double_model import STATE_NAMES as DOUBLE_STATE_NAMES
 from pendulum3d.plant.model import STATE_NAMES
 
 #: Scenario sections, one per instance, in the order results list their columns.
@@ -47,6 +48,23 @@ CONNECTIONS = tuple(
 )
 
 
+#: The double pendulum's loop (thesis 6.2, docs/double-pendulum.md): its plant and camera
+#: in the loop's places, for the controllers registered with ``plant="DoublePendulum3D"``,
+#: and the connections of the upper ball and the upper link's angles besides the loop's.
+DOUBLE_PLANT = "DoublePendulum3D"
+DOUBLE_FMUS = {"plant": DOUBLE_PLANT, "camera": "DoubleCamera"}
+DOUBLE_CONNECTIONS = tuple(
+    Connection(source, target)
+    for source, target in (
+        ("plant.ball_2_X", "camera.ball_2_X"),
+        ("plant.ball_2_Y", "camera.ball_2_Y"),
+        ("plant.ball_2_Z", "camera.ball_2_Z"),
+        ("camera.psi_2", "controller.psi_2"),
+        ("camera.vartheta_2", "controller.vartheta_2"),
+    )
+)
+
+
 @dataclass(frozen=True)
 class Share:
     """``target.parameter`` takes the sum of ``source``'s ``source_parameters``.
@@ -66,12 +84,16 @@ class Share:
 #: sampling period and its latency (frame delay plus 6.2's transfer delay).
 SHARED_PARAMETERS = (
     *(Share("camera", name, "plant", (name,)) for name in ("alpha", "beta", "theta", "gamma", "l")),
+    # the double pendulum's camera sees both rods (declared by DoubleCamera only)
+    *(Share("camera", name, "plant", (name,)) for name in ("l_1", "l_2")),
     Share("controller", "camera_period", "camera", ("period",)),
     Share("controller", "camera_delay", "camera", ("delay", "transfer_delay")),
 )
 
-#: The plant's states (scenario ``plant.initial``, FMU parameters ``<state>_0``).
+#: The plant's states (scenario ``plant.initial``, FMU parameters ``<state>_0``); those of
+#: the double pendulum add the upper link's.
 PLANT_STATES = STATE_NAMES
+DOUBLE_PLANT_STATES = DOUBLE_STATE_NAMES
 #: The columns every run of the loop records, whichever FMUs it uses: the plant's state and
 #: ball, the measurements, the voltages and the reference (what the direct-call baseline
 #: records; ``cosim run`` records every output of every instance besides).
@@ -89,6 +111,8 @@ LOOP_COLUMNS = (
 )
 #: The angles whose magnitude beyond the fall limit ends a run: the pendulum fell.
 FALL_ANGLES = ("plant.psi", "plant.vartheta")
+#: The double pendulum's: both links' angles.
+DOUBLE_FALL_ANGLES = (*FALL_ANGLES, "plant.psi_2", "plant.vartheta_2")
 #: Default fall limit [deg] (scenario ``fall_limit_deg``).
 DEFAULT_FALL_LIMIT_DEG = 30.0
 
@@ -135,9 +159,13 @@ def share_parameters(components: dict, tables: dict[str, dict]) -> None:
             target.start_values[share.parameter] = sum(parts) if len(parts) > 1 else parts[0]
 
 
-def fall_limits(fall_limit: float) -> list[Limit]:
-    """The limits that end a run when the pendulum fell (``fall_limit`` [rad])."""
-    return [Limit(angle, fall_limit, "the pendulum fell") for angle in FALL_ANGLES]
+def fall_limits(fall_limit: float, components: dict | None = None) -> list[Limit]:
+    """The limits that end a run when the pendulum fell (``fall_limit`` [rad]): on the
+    four angles when the plant of ``components`` is the double pendulum."""
+    plant = (components or {}).get("plant")
+    double = plant is not None and plant.model_identifier == DOUBLE_PLANT
+    angles = DOUBLE_FALL_ANGLES if double else FALL_ANGLES
+    return [Limit(angle, fall_limit, "the pendulum fell") for angle in angles]
 
 
 def remote_limits(components: dict) -> list[Limit]:

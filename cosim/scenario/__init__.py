@@ -48,10 +48,13 @@ from pendulum3d.cosim.scenario.schema import (
     section_values,
     unknown_key,
 )
-from pendulum3d.cosim.scenario.system_section import as_fmi2_kinds, read_system
+from pendulum3d.cosim.scenario.system_section import SystemSection, as_fmi2_kinds, read_system
 from pendulum3d.cosim.system import (
     DEFAULT_FALL_LIMIT_DEG,
     DEFAULT_FMUS,
+    DOUBLE_CONNECTIONS,
+    DOUBLE_FMUS,
+    DOUBLE_PLANT,
     INSTANCES,
     REMOTE_CONTROLLER,
     assemble,
@@ -143,8 +146,10 @@ def load_scenario(
         )  # fmt: skip
     controller_design, designed = designed_gains(source, info, design)
 
+    double = info.plant == DOUBLE_PLANT
     models = {
         **DEFAULT_FMUS,
+        **(DOUBLE_FMUS if double else {}),
         "controller": info.model_identifier if remote is None else REMOTE_CONTROLLER,
     }
     foreign = {
@@ -193,6 +198,10 @@ def load_scenario(
     system = None
     if document.get("system") is not None:
         system = read_system(source, document["system"], settings["step"], INSTANCES, built)
+    if double:  # the upper ball and the upper link's angles, before the section's own
+        system = system or SystemSection()
+        system.connections[:0] = DOUBLE_CONNECTIONS
+    if system is not None:
         _check_assembly(source, components, built, system)
 
     window_start = settings.pop("window_start")

@@ -20,7 +20,7 @@ from typing import Any
 import yaml
 
 from pendulum3d.cosim.fmu_archive import Parameter
-from pendulum3d.cosim.system import INSTANCES, PLANT_STATES
+from pendulum3d.cosim.system import DOUBLE_PLANT_STATES, INSTANCES, PLANT_STATES
 from pendulum3d.cosim.time_grid import whole_multiple
 
 ANGLE_UNITS = ("rad", "rad/s", "rad/s2")
@@ -284,14 +284,14 @@ def read_document(path: Path | str) -> dict:
 
 def plant_initial(source: str, initial: dict, table: dict[str, Parameter]) -> dict:
     values = {}
+    # the plant's states: the single pendulum's, or the double pendulum's when it has them
+    states = [s for s in DOUBLE_PLANT_STATES if f"{s}_0" in table] or PLANT_STATES
     for name, value in initial.items():
         key = f"plant.initial.{name}"
         degrees = name.endswith("_deg")
         state = name[:-4] if degrees else name
-        allowed = list(PLANT_STATES) + [
-            f"{s}_deg" for s in PLANT_STATES if "psi" in s or "vartheta" in s
-        ]
-        if state not in PLANT_STATES or (degrees and name not in allowed):
+        allowed = list(states) + [f"{s}_deg" for s in states if "psi" in s or "vartheta" in s]
+        if state not in states or (degrees and name not in allowed):
             raise unknown_key(source, key, name, allowed)
         parameter = table.get(f"{state}_0")
         if parameter is None:

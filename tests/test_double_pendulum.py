@@ -1,0 +1,120 @@
+"""The double pendulum's loop: camera, scenario, fall detection, bad input, closed loop."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pendulum3d.camera.config import CameraParameters
+from pendulum3d.camera.double import DoubleCameraParameters, build_double_camera
+from pendulum3d.cosim.cli import main
+from pendulum3d.cosim.run import run_scenario
+from pendulum3d.cosim.scenario import load_scenario
+from pendulum3d.cosim.system import fall_limits
+from pendulum3d.plant.double_model import DoublePendulumParameters, ball_positions
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+DEG = math.pi / 180.0
+
+
+def _document() -> dict:
+    return yaml.safe_load((SCENARIOS / "double_regulation.yaml").read_text())
+
+
+def _measure(camera, state, p, frames=3):
+    balls = ball_positions(state, p)
+    for k in range(frames):
+        camera.step(k * 0.008, 0.008, balls[:3], balls[3:], state[2], state[6])
+    return camera.psi, camera.vartheta, camera.psi_2, camera.vartheta_2
+
+
+def test_the_camera_measures_the_four_angles_through_its_calibrations():
+    camera, lower, upper = build_double_camera(DoubleCameraParameters())
+    assert max(*lower.mse(), *upper.mse()) < 1e-7  # [m^2], the order of Table 5.1
+    p = DoublePendulumParameters()
+    state = [0.0] * 12
+    state[0], state[4], state[8], state[10] = 0.02, -0.015, 0.01, 0.008  # [rad]
+    state[2], state[6] = 0.01, 0.005  # [m]
+    measured = _measure(camera, state, p)
+    truth = (0.02, -0.015, 0.01, 0.008)
+    assert measured == pytest.approx(truth, abs=0.03 * DEG)
+    # the upper link's angle is the upper ball relative to the lower one: tilting only the
+    # lower link leaves psi_2 where it was
+    state[0] = 0.03
+    camera, _, _ = build_double_camera(DoubleCameraParameters())
+    tilted = _measure(camera, state, p)
+    assert tilted[0] == pytest.approx(0.03, abs=0.03 * DEG)
+    assert tilted[2] == pytest.approx(0.01, abs=0.03 * DEG)
+
+
+def test_a_ball_out_of_the_image_is_counted_and_reported():
+    camera, _, _ = build_double_camera(
+        DoubleCameraParameters(CameraParameters(mode="geometric", delay=0.0))
+    )
+    lost = []
+    camera.upper.on_lost = lost.append
+    p = DoublePendulumParameters()
+    state = [0.0] * 12
+    state[8] = 0.4  # [rad]: the upper ball 0.19 m aside, beyond the image's +-0.16 m
+    _measure(camera, state, p, frames=4)
+    assert camera.upper.frames_lost == 4 and camera.lower.frames_lost == 0
+    assert lost == [0]  # reported once, when it was lost
+
+
+def test_the_two_ball_camera_refuses_image_mode():
+    with pytest.raises(ValueError, match="geometric"):
+        DoubleCameraParameters(CameraParameters(mode="image"))
+
+
+def test_the_controller_brings_the_double_loop():
+    scenario = load_scenario(_document())
+    models = {name: c.model_identifier for name, c in scenario.components.items()}
+    assert models["plant"] == "DoublePendulum3D" and models["camera"] == "DoubleCamera"
+    assert models["controller"] == "DoubleStateFeedback"
+    plant = scenario.components["plant"].start_values
+    assert plant["psi_2_0"] == pytest.approx(0.5 * DEG) and plant["psi_0"] == pytest.approx(DEG)
+    camera = scenario.components["camera"].start_values
+    assert camera["l_1"] == 0.5 and camera["l_2"] == 0.5  # shared from the plant
+    targets = {c.target for c in scenario.system.connections}
+    assert {"controller.psi_2", "controller.vartheta_2", "camera.ball_2_Z"} <= targets
+    limits = fall_limits(0.5, scenario.components)
+    assert [limit.column for limit in limits][2:] == ["plant.psi_2", "plant.vartheta_2"]
+    assert len(fall_limits(0.5)) == 2  # the single pendulum's two
+
+
+@pytest.mark.parametrize(
+    "key, value", [("l_1", 0.0), ("l_2", -0.5), ("M_1", 0.0), ("M_2", 0.0), ("M_2", -0.1)]
+)
+def test_non_positive_sizes_exit_2_naming_the_key(tmp_path, capsys, key, value):
+    document = _document()
+    document["plant"][key] = value
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(document))
+    assert main(["run", str(path), "--no-plot", "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert len(error.splitlines()) == 1, error
+    assert str(path) in error and f"plant.{key}" in error and repr(value) in error
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_upper_link_falling_stops_the_run(fmu_dir):
+    document = _document()
+    document["stop_time"] = 2.0
+    document["plant"]["initial"] = {"psi_2_deg": 20.0}
+    result = run_scenario(document, fmu_dir=fmu_dir, write=False)
+    assert result.metrics["fell"] and result.metrics["fall_time_s"] < 1.0
+    assert "plant.psi_2" in result.metrics["stop_message"]
+    assert result.metrics["max_abs_psi_2_deg"] >= 30.0
+
+
+@pytest.mark.slow
+def test_it_balances_through_the_camera_for_20_s(fmu_dir):
+    result = run_scenario(_document(), fmu_dir=fmu_dir, write=False)
+    metrics = result.metrics
+    assert not metrics["fell"] and metrics["completed"]
+    assert metrics["max_abs_psi_deg"] < 3.0 and metrics["max_abs_psi_2_deg"] < 1.5
+    assert metrics["rms_psi_window_deg"] < 0.05 and metrics["rms_vartheta_window_deg"] < 0.05
+    assert metrics["max_cart_offset_window_m"] < 0.02  # [m], near the table's centre
