@@ -2,7 +2,8 @@
 
 ``angles.png``: psi and vartheta [deg] over time; ``cart.png``: x and y [m] against the
 reference; ``voltages.png``: the control signals V_x, V_y [V]; ``xy.png``: the cart's path
-on the xy-plane against the reference path.  One run or several (a comparison) overlaid.
+on the xy-plane against the reference path; for the double pendulum ``upper_angles.png``,
+psi_2 and vartheta_2.  One run or several (a comparison) overlaid.
 """
 
 from __future__ import annotations
@@ -108,6 +109,18 @@ def plot_runs(runs: Sequence[Run], folder: Path | str, title: str = "") -> list[
             ("controller.V_x", "controller.V_y"), ("V_x [V]", "V_y [V]"),
         ),
     ]  # fmt: skip
+    if "plant.psi_2" in runs[0][1]:  # the double pendulum's upper link
+        written.append(
+            _time_series(
+                runs,
+                folder / "upper_angles.png",
+                f"{title}: upper link's angles",
+                ("plant.psi_2", "plant.vartheta_2"),
+                ("ψ₂ [deg]", "ϑ₂ [deg]"),
+                DEG,
+                measured=("camera.psi_2", "camera.vartheta_2"),
+            )  # fmt: skip
+        )
 
     import matplotlib.pyplot as plt
 

@@ -111,9 +111,10 @@ def test_the_upper_link_falling_stops_the_run(fmu_dir):
 
 
 @pytest.mark.slow
-def test_it_balances_through_the_camera_for_20_s(fmu_dir):
-    result = run_scenario(_document(), fmu_dir=fmu_dir, write=False)
+def test_it_balances_through_the_camera_for_20_s(fmu_dir, tmp_path):
+    result = run_scenario(_document(), fmu_dir=fmu_dir, out_dir=tmp_path / "run", plot=True)
     metrics = result.metrics
+    assert (tmp_path / "run" / "upper_angles.png").is_file()
     assert not metrics["fell"] and metrics["completed"]
     assert metrics["max_abs_psi_deg"] < 3.0 and metrics["max_abs_psi_2_deg"] < 1.5
     assert metrics["rms_psi_window_deg"] < 0.05 and metrics["rms_vartheta_window_deg"] < 0.05
