@@ -21,7 +21,7 @@ from .test_riccati import STATE_FEEDBACK_Q, STATE_FEEDBACK_R, printed_4_42, ricc
 #: Every controller id, written out (not read from the registry the command prints).
 CONTROLLER_IDS = (
     "pid state_feedback feedback_linearization mrac state_feedback_tracking mrac_tracking "
-    "robust_tracking feedback_linearization_mrac mpc universal_tracking"
+    "robust_tracking feedback_linearization_mrac mpc universal_tracking double_state_feedback"
 ).split()
 
 
@@ -186,8 +186,9 @@ def test_list_names_every_controller_and_fmu(capsys):
         assert f"  {controller} " in printed
     for identifier in FMUS:
         assert f"{identifier}.fmu" in printed
-    # plant, camera, reference, angle filter, the bridge to a remote controller
-    assert len(FMUS) == len(CONTROLLER_IDS) + 5
+    # plant, camera, reference, angle filter, the bridge to a remote controller, the double
+    # pendulum's plant and camera
+    assert len(FMUS) == len(CONTROLLER_IDS) + 7
 
 
 def test_build_into_a_folder_then_skips_what_is_current(tmp_path, capsys):
