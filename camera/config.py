@@ -116,7 +116,10 @@ def parameters_from_values(values: dict) -> CameraParameters:
 
 
 def build_camera(
-    parameters: CameraParameters, start_time: float = 0.0
+    parameters: CameraParameters,
+    start_time: float = 0.0,
+    geometry: CameraGeometry | None = None,
+    measure=None,
 ) -> tuple[CameraModel, Calibration]:
     """Calibrate the camera (5.1) and return the model measuring through that calibration.
 
@@ -125,13 +128,18 @@ def build_camera(
     parameters : CameraParameters
     start_time : float
         Time of the first step [s].
+    geometry : CameraGeometry, optional
+        The true camera in place of ``parameters.geometry()`` (one placed aside).
+    measure : callable, optional
+        The model's measurement in place of its mode's (:class:`CameraModel`).
 
     Returns
     -------
     model : CameraModel
     calibration : Calibration
     """
-    geometry, sensor = parameters.geometry(), parameters.sensor()
+    geometry = parameters.geometry() if geometry is None else geometry
+    sensor = parameters.sensor()
     calibration = calibrate(
         geometry,
         sensor,
@@ -154,5 +162,6 @@ def build_camera(
         noise_px=parameters.noise_px,
         seed=parameters.seed,
         start_time=start_time,
+        measure=measure,
     )
     return model, calibration

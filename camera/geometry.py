@@ -58,6 +58,10 @@ class CameraGeometry:
         Camera inclinations [rad] (thesis notation, 3.2.2).
     k1 : float
         Radial distortion coefficient on normalised image coordinates [1].
+    centre_X : float
+        Horizontal offset of the camera centre along ``X0`` [m] (0: above the origin).  The
+        double pendulum's camera sits aside so that its two balls, one above the other,
+        are not on one line of sight.
     """
 
     __slots__ = (
@@ -72,6 +76,7 @@ class CameraGeometry:
         "c_u",
         "c_v",
         "centre_Z",
+        "centre_X",
         "_r",
     )
 
@@ -85,6 +90,7 @@ class CameraGeometry:
         theta: float = 0.0,
         gamma: float = 0.0,
         k1: float = 0.0,
+        centre_X: float = 0.0,
     ) -> None:
         if width < 16 or height < 16 or focal_px <= 0.0 or camera_height <= 0.0 or l <= 0.0:
             raise ValueError("camera size, focal length, height and l must be positive")
@@ -93,6 +99,7 @@ class CameraGeometry:
         self.theta, self.gamma, self.k1 = float(theta), float(gamma), float(k1)
         self.c_u, self.c_v = (self.width - 1) / 2.0, (self.height - 1) / 2.0
         self.centre_Z = l + camera_height
+        self.centre_X = float(centre_X)
         body = rotation_table(theta, gamma) @ np.diag([1.0, -1.0, -1.0])  # camera axes in 0
         # Rows of body^T as nine floats: the hot path multiplies plain floats (faster than
         # NumPy on 3-vectors).
@@ -115,6 +122,7 @@ class CameraGeometry:
         """
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._r
         dZ = Z - self.centre_Z
+        X = X - self.centre_X  # exact for the centred camera (X - 0.0 is X)
         x_c = r00 * X + r01 * Y + r02 * dZ
         y_c = r10 * X + r11 * Y + r12 * dZ
         depth = r20 * X + r21 * Y + r22 * dZ
@@ -136,7 +144,7 @@ class CameraGeometry:
             Image coordinates ``(u, v)`` [px].
         """
         body_t = np.array(self._r).reshape(3, 3)
-        camera = (points - np.array([0.0, 0.0, self.centre_Z])) @ body_t.T
+        camera = (points - np.array([self.centre_X, 0.0, self.centre_Z])) @ body_t.T
         normalised = camera[:, :2] / camera[:, 2:3]
         radius2 = np.sum(normalised**2, axis=1, keepdims=True)
         pixels = self.focal_px * (1.0 + self.k1 * radius2) * normalised

@@ -53,6 +53,9 @@ class CameraModel:
         Seed of the per-sample random numbers.
     start_time : float
         Time of the first step [s]; the first sample is the first ``k * period >= start``.
+    measure : callable, optional
+        ``measure(k, ball_X, ball_Y, ball_Z) -> (u, v) or None`` in place of the mode's own
+        (the double pendulum's camera detects both balls in one frame).
 
     Attributes
     ----------
@@ -78,6 +81,7 @@ class CameraModel:
         noise_px: float = 0.0,
         seed: int = 1,
         start_time: float = 0.0,
+        measure=None,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -92,6 +96,8 @@ class CameraModel:
         self.latency = float(delay) + float(transfer_delay)
         self.ball_radius, self.noise_px, self.seed = ball_radius, noise_px, int(seed)
         self._measure = self._measure_image if mode == "image" else self._measure_geometric
+        if measure is not None:
+            self._measure = measure
         self._next_k = math.ceil((start_time - TIME_TOLERANCE) / self.period)
         self._queue: deque = deque()
         self._block_index = -1

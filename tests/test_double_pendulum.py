@@ -64,9 +64,53 @@ def test_a_ball_out_of_the_image_is_counted_and_reported():
     assert lost == [0]  # reported once, when it was lost
 
 
-def test_the_two_ball_camera_refuses_image_mode():
-    with pytest.raises(ValueError, match="geometric"):
-        DoubleCameraParameters(CameraParameters(mode="image"))
+def _image_camera(centre_X=0.06, **camera):
+    return build_double_camera(
+        DoubleCameraParameters(CameraParameters(mode="image", **camera), centre_X=centre_X)
+    )[0]
+
+
+def test_image_mode_detects_both_balls_and_tells_them_apart_by_size():
+    p = DoublePendulumParameters()
+    state = [0.0] * 12
+    state[0], state[4], state[8], state[10] = 0.02, -0.015, 0.01, 0.008  # [rad]
+    state[2], state[6] = 0.01, 0.005  # [m]
+    camera = _image_camera()
+    measured = _measure(camera, state, p)
+    assert measured == pytest.approx((0.02, -0.015, 0.01, 0.008), abs=0.03 * DEG)
+    # the upper link leaning towards the camera's side brings its image to 30 px from the
+    # lower ball's (edges 7 px apart): still both found, each by its size
+    state[0], state[8], state[10] = 0.0, 0.015, 0.0
+    camera = _image_camera()
+    measured = _measure(camera, state, p)
+    lower, upper = camera.lower, camera.upper
+    assert math.hypot(lower.u - upper.u, lower.v - upper.v) < 35.0  # [px]
+    assert measured == pytest.approx((0.0, -0.015, 0.015, 0.0), abs=0.03 * DEG)
+    assert lower.frames_lost == upper.frames_lost == camera.detector.swaps == 0
+    # 5 px further the blobs merge: neither ball is trusted, both counted as lost
+    state[8] = 0.02
+    camera = _image_camera()
+    _measure(camera, state, p)
+    assert camera.lower.frames_lost == camera.upper.frames_lost == 3
+
+
+def test_image_mode_counts_an_occluded_ball_and_a_swap():
+    p = DoublePendulumParameters()
+    upright = [0.0] * 12
+    camera = _image_camera(centre_X=0.0)  # above the origin: the upper ball hides the lower
+    lost = []
+    camera.lower.on_lost = lost.append
+    _measure(camera, upright, p, frames=2)
+    assert camera.lower.frames_lost == 2 and camera.upper.frames_lost == 0 and lost == [0]
+    camera = _image_camera()
+    swaps = []
+    camera.detector.on_swap = swaps.append
+    _measure(camera, upright, p, frames=1)
+    detector = camera.detector
+    detector._last.reverse()  # as if the two had swapped places since the last frame
+    camera.step(0.008, 0.008, *(lambda b: (b[:3], b[3:]))(ball_positions(upright, p)), 0, 0)
+    assert detector.swaps == 1 and swaps == [1]
+    assert camera.lower.frames_lost == camera.upper.frames_lost == 1  # both held
 
 
 def test_the_controller_brings_the_double_loop():
