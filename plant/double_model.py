@@ -42,6 +42,7 @@ from functools import lru_cache
 import numpy as np
 
 from pendulum3d.plant.model import STATE_NAMES as SINGLE_STATE_NAMES
+from pendulum3d.plant.model import central_differences
 
 #: State order: the single pendulum's (4.42), then the upper link's angles and rates.
 STATE_NAMES = (*SINGLE_STATE_NAMES, "psi_2", "psi_2_dot", "vartheta_2", "vartheta_2_dot")
@@ -347,22 +348,7 @@ def linearize(
     B : ndarray, shape (12, 2)
         Inputs ``(V_x, V_y)`` [V].
     """
-    point = np.zeros(12) if state is None else np.asarray(state, dtype=float)
-    if point.shape != (12,):
-        raise ValueError(f"state must have 12 elements, got shape {point.shape}")
-    A = np.empty((12, 12))
-    for j in range(12):
-        step = np.zeros(12)
-        step[j] = eps
-        A[:, j] = np.subtract(
-            derivatives(point + step, 0.0, 0.0, p), derivatives(point - step, 0.0, 0.0, p)
-        ) / (2.0 * eps)
-    B = np.empty((12, 2))
-    for j, (V_x, V_y) in enumerate(((eps, 0.0), (0.0, eps))):
-        B[:, j] = np.subtract(
-            derivatives(point, V_x, V_y, p), derivatives(point, -V_x, -V_y, p)
-        ) / (2.0 * eps)
-    return A, B
+    return central_differences(derivatives, p, 12, state, eps)
 
 
 def _rk4_step(acc: Accelerations, q: list[float], v: list[float], V_x, V_y, dt: float) -> None:

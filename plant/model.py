@@ -305,17 +305,42 @@ def linearize(
         Inputs ``(V_x, V_y)`` [V]; at the default point this is (4.42) when the
         inclinations are zero.
     """
-    point = np.zeros(8) if state is None else np.asarray(state, dtype=float)
-    if point.shape != (8,):
-        raise ValueError(f"state must have 8 elements, got shape {point.shape}")
-    A = np.empty((8, 8))
-    for j in range(8):
-        step = np.zeros(8)
+    return central_differences(derivatives, p, 8, state, eps)
+
+
+def central_differences(
+    derivatives: Callable, p, n: int, state: Sequence[float] | None = None, eps: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobians of ``derivatives(state, V_x, V_y, p)`` by central differences.
+
+    Parameters
+    ----------
+    derivatives : callable
+        The model's time derivative of its ``n`` states.
+    p : parameters of the model
+    n : int
+        Number of states.
+    state : sequence of float, length n, optional
+        Operating point (zeros by default); the voltages are linearised about zero.
+    eps : float
+        Finite-difference step (state units and V).
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, 2)
+    """
+    point = np.zeros(n) if state is None else np.asarray(state, dtype=float)
+    if point.shape != (n,):
+        raise ValueError(f"state must have {n} elements, got shape {point.shape}")
+    A = np.empty((n, n))
+    for j in range(n):
+        step = np.zeros(n)
         step[j] = eps
         A[:, j] = np.subtract(
             derivatives(point + step, 0.0, 0.0, p), derivatives(point - step, 0.0, 0.0, p)
         ) / (2.0 * eps)
-    B = np.empty((8, 2))
+    B = np.empty((n, 2))
     for j, (V_x, V_y) in enumerate(((eps, 0.0), (0.0, eps))):
         B[:, j] = np.subtract(
             derivatives(point, V_x, V_y, p), derivatives(point, -V_x, -V_y, p)
