@@ -163,3 +163,15 @@ def test_it_balances_through_the_camera_for_20_s(fmu_dir, tmp_path):
     assert metrics["max_abs_psi_deg"] < 3.0 and metrics["max_abs_psi_2_deg"] < 1.5
     assert metrics["rms_psi_window_deg"] < 0.05 and metrics["rms_vartheta_window_deg"] < 0.05
     assert metrics["max_cart_offset_window_m"] < 0.02  # [m], near the table's centre
+
+
+@pytest.mark.slow
+def test_it_balances_through_the_image_mode_camera(fmu_dir):
+    document = _document()
+    document["stop_time"] = 10.0
+    document["camera"].update(mode="image", centre_X=0.06)
+    result = run_scenario(document, fmu_dir=fmu_dir, write=False)
+    assert not result.metrics["fell"] and result.metrics["max_cart_offset_window_m"] < 0.02
+    columns = result.columns
+    for name in ("camera.frames_lost", "camera.frames_lost_2", "camera.swaps"):
+        assert columns[name][-1] == 0.0, name
