@@ -27,6 +27,7 @@ import numpy as np
 
 from pendulum3d.controllers.double_linear_model import DoubleNominalPlant, double_plant_matrices
 from pendulum3d.controllers.prediction import delay_steps, sampled_kalman_gain, zero_order_hold
+from pendulum3d.controllers.state_feedback import position_reference_gain
 
 __all__ = [
     "ESTIMATOR_Q_DIAG",
@@ -36,6 +37,7 @@ __all__ = [
     "R_DIAG",
     "DoubleStateFeedbackLaw",
     "design_double_state_feedback",
+    "design_double_state_feedback_tracking",
     "output_matrix",
 ]
 
@@ -86,6 +88,30 @@ def design_double_state_feedback(
     return {"K": np.asarray(K), "L": np.asarray(L)}
 
 
+def design_double_state_feedback_tracking(
+    Q_diag: Sequence[float] = Q_DIAG,
+    R_diag: Sequence[float] = R_DIAG,
+    estimator_Q_diag: Sequence[float] = ESTIMATOR_Q_DIAG,
+    estimator_R_diag: Sequence[float] = ESTIMATOR_R_DIAG,
+) -> dict[str, np.ndarray]:
+    """``K``, ``L`` of :func:`design_double_state_feedback` and the reference gain ``K_r``.
+
+    ``K_r = -(C (A - B K)^-1 B)^-1`` as (4.78), ``C`` selecting the cart positions: unit
+    DC gain from ``(r_x, r_y)`` to ``(x, y)``, ``U = K_r R - K xhat`` as (4.77).
+
+    Returns
+    -------
+    dict
+        ``K`` (2, 12), ``L`` (12, 6) and ``K_r`` (2, 2).
+    """
+    gains = design_double_state_feedback(Q_diag, R_diag, estimator_Q_diag, estimator_R_diag)
+    A, B = double_plant_matrices(NOMINAL)
+    positions = np.zeros((2, 12))
+    positions[0, 2] = positions[1, 6] = 1.0
+    gains["K_r"] = position_reference_gain(A, B, gains["K"], positions)
+    return gains
+
+
 def _rows(matrix: np.ndarray) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(float(v) for v in row) for row in np.atleast_2d(matrix))
 
@@ -103,15 +129,23 @@ class DoubleStateFeedbackLaw:
     K : array_like, shape (2, 12)
     L : array_like, shape (12, 6)
         Continuous estimator gain of :func:`design_double_state_feedback`.
+    K_r : array_like, shape (2, 2), optional
+        Reference gain on ``(r_x, r_y)``, ``U = K_r R - K xhat`` (as (4.77)); zero
+        (regulation) if omitted.
     plant : DoubleNominalPlant
         The estimator's model (its upright linearisation).
     """
 
-    def __init__(self, K, L, plant: DoubleNominalPlant = NOMINAL):
+    def __init__(self, K, L, K_r=None, plant: DoubleNominalPlant = NOMINAL):
         K, L = np.asarray(K, dtype=float), np.asarray(L, dtype=float)
-        if K.shape != (2, 12) or L.shape != (12, 6):
-            raise ValueError(f"K must be (2, 12) and L (12, 6), got {K.shape}, {L.shape}")
+        K_r = np.zeros((2, 2)) if K_r is None else np.asarray(K_r, dtype=float)
+        if K.shape != (2, 12) or L.shape != (12, 6) or K_r.shape != (2, 2):
+            raise ValueError(
+                f"K must be (2, 12), L (12, 6) and K_r (2, 2), got {K.shape}, {L.shape}, "
+                f"{K_r.shape}"
+            )
         self._K = _rows(K)
+        self._K_r = _rows(K_r)
         self._A, self._B = double_plant_matrices(plant)
         self._L = L
         self._C = output_matrix()
@@ -177,20 +211,21 @@ class DoubleStateFeedbackLaw:
         """Voltages ``(V_x, V_y)`` [V] to hold over the next ``h`` [s].
 
         Parameters are the camera's four angles [rad], the cart position [m] and the
-        reference (unused: regulation to the table centre).
+        reference cart position [m].
         """
         if h != self._h:
             self._prepare(h)
         measured = (psi, vartheta, psi_2, vartheta_2, x, y)
+        reference = _apply(self._K_r, (r_x, r_y))
         if not self.delay_compensated:
             xhat = self._xhat
-            V_x, V_y = (-v for v in _apply(self._K, xhat))
+            V_x, V_y = (r - v for r, v in zip(reference, _apply(self._K, xhat), strict=True))
             drive = _apply(self._Gamma, (V_x, V_y, *measured))
             self._xhat = [a + b for a, b in zip(_apply(self._Phi, xhat), drive, strict=True)]
             return V_x, V_y
-        return self._predicted_step(measured, x, y)
+        return self._predicted_step(measured, x, y, reference)
 
-    def _predicted_step(self, measured, x: float, y: float) -> tuple[float, float]:
+    def _predicted_step(self, measured, x: float, y: float, reference) -> tuple[float, float]:
         N, xhat = self._N, self._xhat
         captured = self._n - N  # step index of the delayed time tau
         if captured >= 0 and captured % self._every == 0:
@@ -203,7 +238,7 @@ class DoubleStateFeedbackLaw:
         for block, (u_x, u_y) in zip(self._impulse, self._inputs, strict=True):
             for i in range(12):
                 present[i] += block[0][i] * u_x + block[1][i] * u_y
-        V_x, V_y = (-v for v in _apply(self._K, present))
+        V_x, V_y = (r - v for r, v in zip(reference, _apply(self._K, present), strict=True))
         oldest = self._inputs[0] if N else (V_x, V_y)
         self._xhat = [
             a + b for a, b in zip(_apply(self._Phi, xhat), _apply(self._Gamma, oldest), strict=True)

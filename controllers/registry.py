@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pendulum3d.controllers.double_state_feedback import (
     DoubleStateFeedbackLaw,
     design_double_state_feedback,
+    design_double_state_feedback_tracking,
 )
 from pendulum3d.controllers.feedback_linearization import (
     FeedbackLinearizationLaw,
@@ -151,6 +152,16 @@ CONTROLLERS: dict[str, ControllerInfo] = {
             DoubleStateFeedbackLaw,
             "6.2",
             "regulation",
+            "Double State Feedback",
+            "DoublePendulum3D",
+        ),
+        ControllerInfo(
+            "double_state_feedback_tracking",
+            "DoubleStateFeedbackTracking",
+            design_double_state_feedback_tracking,
+            DoubleStateFeedbackLaw,
+            "6.2",
+            "tracking",
             "Double State Feedback",
             "DoublePendulum3D",
         ),

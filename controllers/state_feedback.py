@@ -62,8 +62,27 @@ def reference_gain(K: np.ndarray, plant: NominalPlant = NOMINAL_PLANT) -> np.nda
         Unit DC gain from (r_x, r_y) [m] to the cart position (x, y) [m] for (4.77).
     """
     A, B, _ = plant_matrices(plant)
+    return position_reference_gain(A, B, K, POSITION_C)
+
+
+def position_reference_gain(A, B, K, C) -> np.ndarray:
+    """``K_r = -(C (A - B K)^-1 B)^-1`` of (4.78) for any linear model.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, 2)
+    K : array_like, shape (2, n)
+        Stabilising state-feedback gain.
+    C : array_like, shape (2, n)
+        Selects the cart positions x and y.
+
+    Returns
+    -------
+    K_r : ndarray, shape (2, 2)
+    """
     closed_loop = A - B @ np.asarray(K, dtype=float)
-    return -np.linalg.inv(POSITION_C @ np.linalg.solve(closed_loop, B))
+    return -np.linalg.inv(C @ np.linalg.solve(closed_loop, B))
 
 
 def design_state_feedback(

@@ -74,6 +74,12 @@ def slave_classes() -> dict[str, type]:
     from pendulum3d.fmus.Camera.pendulum3d_camera import Camera
     from pendulum3d.fmus.DoubleCamera.pendulum3d_double_camera import DoubleCamera
     from pendulum3d.fmus.DoublePendulum3D.pendulum3d_double_plant import DoublePendulum3D
+    from pendulum3d.fmus.DoubleStateFeedback.pendulum3d_double_state_feedback import (
+        DoubleStateFeedback,
+    )
+    from pendulum3d.fmus.DoubleStateFeedbackTracking.pendulum3d_double_state_feedback_tracking import (  # noqa: E501
+        DoubleStateFeedbackTracking,
+    )
     from pendulum3d.fmus.FeedbackLinearization.pendulum3d_feedback_linearization import (
         FeedbackLinearization,
     )
@@ -100,6 +106,6 @@ def slave_classes() -> dict[str, type]:
         Pendulum3D, Camera, Reference, Pid, StateFeedback, FeedbackLinearization, Mrac,
         StateFeedbackTracking, MracTracking, RobustTracking, FeedbackLinearizationMrac, Mpc,
         UniversalTracking, AngleFilter, RemoteController, DoublePendulum3D,
-        DoubleCamera,
+        DoubleCamera, DoubleStateFeedback, DoubleStateFeedbackTracking,
     )  # fmt: skip
     return {slave.__name__: slave for slave in classes}

@@ -89,3 +89,29 @@ class ControllerSlave(ModelSlave):
             self.psi, self.vartheta, self.x, self.y, self.r_x, self.r_y, step_size
         )
         return True
+
+
+#: The upper link's measured angles, inputs of the double pendulum's controllers besides
+#: :data:`CONTROLLER_INPUTS` (declared first among their parameters).
+UPPER_LINK_INPUTS: tuple[Variable, ...] = (
+    Variable("psi_2", "input", 0.0, "rad", "measured upper link angle psi_2 (camera)"),
+    Variable("vartheta_2", "input", 0.0, "rad", "measured upper link angle vartheta_2"),
+)
+
+
+class DoubleControllerSlave(ControllerSlave):
+    """Thin shell of a double pendulum's controller: the law's ``step`` takes the upper
+    link's angles after ``vartheta``:
+    ``step(psi, vartheta, psi_2, vartheta_2, x, y, r_x, r_y, h) -> (V_x, V_y)``.
+    """
+
+    def __init_subclass__(cls, **kwargs):
+        cls.parameters = UPPER_LINK_INPUTS + tuple(cls.parameters)
+        super().__init_subclass__(**kwargs)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        self.V_x, self.V_y = self._step(
+            self.psi, self.vartheta, self.psi_2, self.vartheta_2, self.x, self.y,
+            self.r_x, self.r_y, step_size,
+        )  # fmt: skip
+        return True

@@ -21,7 +21,8 @@ from .test_riccati import STATE_FEEDBACK_Q, STATE_FEEDBACK_R, printed_4_42, ricc
 #: Every controller id, written out (not read from the registry the command prints).
 CONTROLLER_IDS = (
     "pid state_feedback feedback_linearization mrac state_feedback_tracking mrac_tracking "
-    "robust_tracking feedback_linearization_mrac mpc universal_tracking double_state_feedback"
+    "robust_tracking feedback_linearization_mrac mpc universal_tracking double_state_feedback "
+    "double_state_feedback_tracking"
 ).split()
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -175,3 +176,20 @@ def test_it_balances_through_the_image_mode_camera(fmu_dir):
     columns = result.columns
     for name in ("camera.frames_lost", "camera.frames_lost_2", "camera.swaps"):
         assert columns[name][-1] == 0.0, name
+
+
+@pytest.mark.slow
+def test_the_tracker_follows_the_circle_balanced_with_a_phase_lag(fmu_dir):
+    document = yaml.safe_load((SCENARIOS / "double_circle_ramp.yaml").read_text())
+    document["stop_time"] = 40.0
+    result = run_scenario(document, fmu_dir=fmu_dir, write=False)
+    assert not result.metrics["fell"] and result.metrics["max_abs_psi_2_deg"] < 1.5
+    columns = result.columns
+    last = columns["time"] >= 35.0
+    x, y = columns["plant.x"][last], columns["plant.y"][last]
+    radius = np.hypot(x, y + 0.01)  # [m]: the camera's error holds it 1 cm to -y
+    assert np.all(np.abs(radius - 0.05) < 0.01)  # on the circle of R = 0.05 m
+    # about 110 deg behind the reference (the linear loop: 109 deg at 2 rad/s)
+    r_x, r_y = columns["reference.r_x"][last], columns["reference.r_y"][last]
+    lag = np.degrees(np.angle(np.mean((r_x + 1j * r_y) / (x + 1j * (y + 0.01)))))
+    assert 90.0 < lag < 130.0
