@@ -42,7 +42,7 @@ from functools import lru_cache
 import numpy as np
 
 from pendulum3d.plant.model import STATE_NAMES as SINGLE_STATE_NAMES
-from pendulum3d.plant.model import central_differences
+from pendulum3d.plant.model import central_differences, held_substeps
 
 #: State order: the single pendulum's (4.42), then the upper link's angles and rates.
 STATE_NAMES = (*SINGLE_STATE_NAMES, "psi_2", "psi_2_dot", "vartheta_2", "vartheta_2_dot")
@@ -409,17 +409,7 @@ class DoublePendulumModel:
         RK4 in ``n = ceil(h / max_substep)`` equal substeps, ``V`` saturated to
         ``+-V_limit`` first when ``V_limit > 0`` (as :class:`plant.model.PendulumModel`).
         """
-        if h <= 0.0:
-            if h == 0.0:
-                return
-            raise ValueError(f"step size must be >= 0, got {h!r}")
-        limit = self.p.V_limit
-        if limit > 0.0:
-            V_x = min(max(V_x, -limit), limit)
-            V_y = min(max(V_y, -limit), limit)
-        # The 1e-9 guard keeps h = 8 * max_substep from becoming 9 substeps by round-off.
-        n = max(1, math.ceil(h / self.p.max_substep - 1e-9))
-        dt = h / n
+        V_x, V_y, n, dt = held_substeps(V_x, V_y, h, self.p.V_limit, self.p.max_substep)
         q, v, acc = self._q, self._v, self._accelerations
         for _ in range(n):
             _rk4_step(acc, q, v, V_x, V_y, dt)

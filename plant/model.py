@@ -348,6 +348,34 @@ def central_differences(
     return A, B
 
 
+def held_substeps(
+    V_x: float, V_y: float, h: float, V_limit: float, max_substep: float
+) -> tuple[float, float, int, float]:
+    """The voltages and RK4 substeps of one step of ``h`` [s] with the voltages held.
+
+    ``V`` is saturated to ``+-V_limit`` when ``V_limit > 0``; ``n = ceil(h / max_substep)``
+    equal substeps of ``dt = h / n``; ``n = 0`` for ``h = 0``.
+
+    Returns
+    -------
+    V_x, V_y : float
+        [V].
+    n : int
+    dt : float
+        [s].
+    """
+    if h <= 0.0:
+        if h == 0.0:
+            return V_x, V_y, 0, 0.0
+        raise ValueError(f"step size must be >= 0, got {h!r}")
+    if V_limit > 0.0:
+        V_x = min(max(V_x, -V_limit), V_limit)
+        V_y = min(max(V_y, -V_limit), V_limit)
+    # The 1e-9 guard keeps h = 8 * max_substep from becoming 9 substeps by round-off.
+    n = max(1, math.ceil(h / max_substep - 1e-9))
+    return V_x, V_y, n, h / n
+
+
 class PendulumModel:
     """The plant as a stepper: RK4 with the voltages held over each step.
 
@@ -384,18 +412,9 @@ class PendulumModel:
         h : float
             Step [s], ``h >= 0``.
         """
-        if h <= 0.0:
-            if h == 0.0:
-                return
-            raise ValueError(f"step size must be >= 0, got {h!r}")
-        p = self.p
-        limit = p.V_limit
-        if limit > 0.0:
-            V_x = min(max(V_x, -limit), limit)
-            V_y = min(max(V_y, -limit), limit)
-        # The 1e-9 guard keeps h = 8 * max_substep from becoming 9 substeps by round-off.
-        n = max(1, math.ceil(h / p.max_substep - 1e-9))
-        dt = h / n
+        V_x, V_y, n, dt = held_substeps(V_x, V_y, h, self.p.V_limit, self.p.max_substep)
+        if n == 0:
+            return
         half = 0.5 * dt
         sixth = dt / 6.0
         acc = self._accelerations
