@@ -305,22 +305,75 @@ def linearize(
         Inputs ``(V_x, V_y)`` [V]; at the default point this is (4.42) when the
         inclinations are zero.
     """
-    point = np.zeros(8) if state is None else np.asarray(state, dtype=float)
-    if point.shape != (8,):
-        raise ValueError(f"state must have 8 elements, got shape {point.shape}")
-    A = np.empty((8, 8))
-    for j in range(8):
-        step = np.zeros(8)
+    return central_differences(derivatives, p, 8, state, eps)
+
+
+def central_differences(
+    derivatives: Callable, p, n: int, state: Sequence[float] | None = None, eps: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobians of ``derivatives(state, V_x, V_y, p)`` by central differences.
+
+    Parameters
+    ----------
+    derivatives : callable
+        The model's time derivative of its ``n`` states.
+    p : parameters of the model
+    n : int
+        Number of states.
+    state : sequence of float, length n, optional
+        Operating point (zeros by default); the voltages are linearised about zero.
+    eps : float
+        Finite-difference step (state units and V).
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, 2)
+    """
+    point = np.zeros(n) if state is None else np.asarray(state, dtype=float)
+    if point.shape != (n,):
+        raise ValueError(f"state must have {n} elements, got shape {point.shape}")
+    A = np.empty((n, n))
+    for j in range(n):
+        step = np.zeros(n)
         step[j] = eps
         A[:, j] = np.subtract(
             derivatives(point + step, 0.0, 0.0, p), derivatives(point - step, 0.0, 0.0, p)
         ) / (2.0 * eps)
-    B = np.empty((8, 2))
+    B = np.empty((n, 2))
     for j, (V_x, V_y) in enumerate(((eps, 0.0), (0.0, eps))):
         B[:, j] = np.subtract(
             derivatives(point, V_x, V_y, p), derivatives(point, -V_x, -V_y, p)
         ) / (2.0 * eps)
     return A, B
+
+
+def held_substeps(
+    V_x: float, V_y: float, h: float, V_limit: float, max_substep: float
+) -> tuple[float, float, int, float]:
+    """The voltages and RK4 substeps of one step of ``h`` [s] with the voltages held.
+
+    ``V`` is saturated to ``+-V_limit`` when ``V_limit > 0``; ``n = ceil(h / max_substep)``
+    equal substeps of ``dt = h / n``; ``n = 0`` for ``h = 0``.
+
+    Returns
+    -------
+    V_x, V_y : float
+        [V].
+    n : int
+    dt : float
+        [s].
+    """
+    if h <= 0.0:
+        if h == 0.0:
+            return V_x, V_y, 0, 0.0
+        raise ValueError(f"step size must be >= 0, got {h!r}")
+    if V_limit > 0.0:
+        V_x = min(max(V_x, -V_limit), V_limit)
+        V_y = min(max(V_y, -V_limit), V_limit)
+    # The 1e-9 guard keeps h = 8 * max_substep from becoming 9 substeps by round-off.
+    n = max(1, math.ceil(h / max_substep - 1e-9))
+    return V_x, V_y, n, h / n
 
 
 class PendulumModel:
@@ -359,18 +412,9 @@ class PendulumModel:
         h : float
             Step [s], ``h >= 0``.
         """
-        if h <= 0.0:
-            if h == 0.0:
-                return
-            raise ValueError(f"step size must be >= 0, got {h!r}")
-        p = self.p
-        limit = p.V_limit
-        if limit > 0.0:
-            V_x = min(max(V_x, -limit), limit)
-            V_y = min(max(V_y, -limit), limit)
-        # The 1e-9 guard keeps h = 8 * max_substep from becoming 9 substeps by round-off.
-        n = max(1, math.ceil(h / p.max_substep - 1e-9))
-        dt = h / n
+        V_x, V_y, n, dt = held_substeps(V_x, V_y, h, self.p.V_limit, self.p.max_substep)
+        if n == 0:
+            return
         half = 0.5 * dt
         sixth = dt / 6.0
         acc = self._accelerations
