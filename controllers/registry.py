@@ -137,3 +137,10 @@ CONTROLLERS: dict[str, ControllerInfo] = {
         ),
     )
 }
+
+
+def controller_title(controller_id: str) -> str:
+    """The label of a controller in plots: the thesis's name of one of :data:`CONTROLLERS`,
+    else ``controller_id`` itself (a user's own law or FMU)."""
+    info = CONTROLLERS.get(controller_id)
+    return controller_id if info is None else info.title

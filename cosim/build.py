@@ -41,7 +41,7 @@ import pythonfmu
 from pendulum3d.controllers.common import flatten_parameters
 from pendulum3d.cosim import fmudoc, kernels, native
 from pendulum3d.cosim.fmu_archive import FileVersion, file_version
-from pendulum3d.fmus.catalogue import FMUS, FMUS_ROOT, GLUE_FILES, FmuSource
+from pendulum3d.fmus.catalogue import FMUS, FMUS_ROOT, FmuSource
 from pendulum3d.fmus.glue import PARAMETERS_FILE
 
 #: The installed ``pendulum3d`` folder (holding plant/, camera/, controllers/, fmus/ ...).
@@ -80,7 +80,7 @@ def _package_files(package: str) -> list[Path]:
 
 def _bundled(source: FmuSource) -> list[tuple[Path, Path]]:
     """(file, path inside the FMU's package) of everything bundled besides the shell."""
-    files = [(FMUS_ROOT / name, Path("fmus", name)) for name in GLUE_FILES]
+    files = [(FMUS_ROOT / name, Path("fmus", name)) for name in source.glue]
     for package in source.packages:
         files += [
             (path, Path(package, path.relative_to(PACKAGE_ROOT / package)))
@@ -120,6 +120,7 @@ def source_digest(source: FmuSource) -> str:
         f"threads {os.environ.get('OPENBLAS_NUM_THREADS')}\n"
     )
     files = [(source.shell_path, Path(source.shell)), *_bundled(source)]
+    files += [(path, Path("resources", inside)) for path, inside in source.resource_files]
     files += [
         (path, Path(path.name)) for path in fmudoc.documentation_sources(source.model_identifier)
     ]
@@ -172,6 +173,13 @@ def _stage(source: FmuSource, staging: Path, baked: dict[str, float], digest: st
         f'"""The modules of one build of a pendulum3d FMU (digest {digest})."""\n'
     )
     project_files = [package]
+    for path, inside in source.resource_files:  # resources/<top folder>/...
+        target = staging / inside
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(renamed(path.read_text(), package.name))
+    project_files += sorted(
+        {staging / Path(inside).parts[0] for _, inside in source.resource_files}
+    )
     (staging / DIGEST_FILE).write_text(digest + "\n")
     project_files.append(staging / DIGEST_FILE)
     if baked:
@@ -204,7 +212,7 @@ def build_source(source: FmuSource, out_dir: Path | str | None, force: bool) -> 
     """Build the FMU described by ``source``; return its path and whether it was rebuilt."""
     out_dir = Path(out_dir) if out_dir is not None else default_fmu_dir()
     out_dir.mkdir(parents=True, exist_ok=True)
-    target = out_dir / f"{source.model_identifier}.fmu"
+    target = out_dir / source.file_name
     digest = source_digest(source)
     if not force and target.is_file() and built_digest(target) == digest:
         return target, False

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulum3d.controllers.registry import CONTROLLERS
+from pendulum3d.controllers.registry import CONTROLLERS, controller_title
 from pendulum3d.cosim.metrics import comparison_metrics, default_window_start
 from pendulum3d.cosim.scenario import Scenario, load_scenario
 
@@ -140,7 +140,7 @@ def write_comparison(out_dir: Path, scenario: Scenario, runs: list[ControllerRun
         for run in runs:
             write_csv(staging / f"{run.controller}.csv", run.columns)
         plot_runs(
-            [(CONTROLLERS[run.controller].title, run.columns) for run in runs],
+            [(controller_title(run.controller), run.columns) for run in runs],
             staging,
             title=f"{scenario.name} (comparison)",
         )

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulum3d.controllers.registry import CONTROLLERS
+from pendulum3d.controllers.registry import CONTROLLERS, controller_title
 from pendulum3d.cosim.build import build_all
 from pendulum3d.cosim.kernels import warn_if_unpinned
 from pendulum3d.cosim.master import CHUNK_ROWS, Master, MasterResult, StopInfo, output_names
@@ -161,8 +161,8 @@ def run_scenario(
             scenario, out_dir=out_dir, fmu_dir=fmu_dir, progress=progress, profile=profile,
             write=write, report=report, realtime=realtime,
         )  # fmt: skip
-    info = CONTROLLERS[scenario.controller_id]
-    if info.problem != scenario.problem:
+    info = CONTROLLERS.get(scenario.controller_id)  # None: a law or FMU of the user's
+    if info is not None and info.problem != scenario.problem:
         print(
             f"warning: {scenario.source}: controller {info.id!r} is a {info.problem} "
             f"controller but the reference is a {scenario.problem} problem",
@@ -207,7 +207,8 @@ def run_scenario(
     rows = round(scenario.stop_time / scenario.output_interval) + 1
     check_free_space(destination, rows, len(output_names(specs)))
     staged = StagedFolder(destination, "written by cosim run\n")
-    output = RunOutput(staged.path, scenario, chunk_rows, info.title if plot else None)
+    title = controller_title(scenario.controller_id) if plot else None
+    output = RunOutput(staged.path, scenario, chunk_rows, title)
 
     def aborted(result: MasterResult) -> int:
         """From the watchdog: write what was recorded, swap it in, report."""

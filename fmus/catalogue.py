@@ -29,12 +29,18 @@ class FmuSource:
         bundled into the FMU's resources as ``pendulum3d.<package>``.
     controller : ControllerInfo or None
         For controller FMUs, the controller whose design the build bakes in.
+    glue : tuple of str
+        The glue modules of ``fmus/`` it bundles (``pendulum3d/fmus/<file>`` in resources).
+    resource_files : tuple of (Path, str)
+        Further files, each with its path inside ``resources/`` (a user's control law).
     """
 
     model_identifier: str
     shell: str
     packages: tuple[str, ...]
     controller: ControllerInfo | None = None
+    glue: tuple[str, ...] = GLUE_FILES
+    resource_files: tuple[tuple[Path, str], ...] = ()
 
     @property
     def folder(self) -> Path:
@@ -44,6 +50,11 @@ class FmuSource:
     @property
     def shell_path(self) -> Path:
         return self.folder / self.shell
+
+    @property
+    def file_name(self) -> str:
+        """The built FMU's file name (``Pendulum3D.fmu``)."""
+        return f"{self.model_identifier}.fmu"
 
 
 FMUS: dict[str, FmuSource] = {

@@ -60,6 +60,7 @@ from pendulum3d.cosim.system import (
     share_parameters,
 )
 from pendulum3d.cosim.time_grid import default_output_interval, whole_multiple
+from pendulum3d.cosim.user_law import UserLaw, build_law, law_label, read_law
 from pendulum3d.fmus.catalogue import FMUS
 
 __all__ = [
@@ -124,43 +125,55 @@ def load_scenario(
         instance: dict(mapping(source, instance, document.get(instance) or {}))
         for instance in INSTANCES
     }
+    law, law_values = _user_law(source, sections["controller"])
     controller_id = sections["controller"].pop("name", None)
-    if not isinstance(controller_id, str) or controller_id not in CONTROLLERS:
+    own_fmu = law is not None or "fmu" in sections["controller"]
+    if not (own_fmu and controller_id is None) and controller_id not in CONTROLLERS:
         where = (
             ("command line", "--controller")
             if controller is not None
             else (source, "controller.name")
         )
         raise ScenarioError(*where, controller_id, f"one of {', '.join(CONTROLLERS)}")
-    info = CONTROLLERS[controller_id]
+    info = CONTROLLERS.get(controller_id)
     design = mapping(source, "controller.design", sections["controller"].pop("design", {}) or {})
+    if design and info is None:
+        raise ScenarioError(
+            source, "controller.design", design, "a design with a controller.name (its law)"
+        )
     remote = sections["controller"].pop("remote", None)
-    if remote is not None and (design or "fmu" in sections["controller"]):
+    if remote is not None and (design or own_fmu):
         key = "controller.design" if design else "controller.fmu"
         raise ScenarioError(
-            source, key, design or sections["controller"]["fmu"],
+            source, key, design or sections["controller"].get("fmu"),
             "no such key with controller.remote (the remote controller runs the law)",
         )  # fmt: skip
     controller_design, designed = designed_gains(source, info, design)
 
-    models = {
-        **DEFAULT_FMUS,
-        "controller": info.model_identifier if remote is None else REMOTE_CONTROLLER,
-    }
+    models = {**DEFAULT_FMUS, "controller": REMOTE_CONTROLLER}
+    if remote is None:
+        models["controller"] = None if info is None else info.model_identifier
     foreign = {
         instance: _foreign_path(source, instance, sections[instance]) for instance in INSTANCES
     }
+    if law is not None:
+        foreign["controller"] = build_law(law, fmu_dir)
+        sections["controller"] = law_values
+    if controller_id is None:
+        controller_id = law_label(law.value) if law is not None else foreign["controller"].stem
     ours = {models[i] for i in INSTANCES if foreign[i] is None} | _our_system_fmus(document)
     built = build_all(fmu_dir, only=ours)
     components: dict[str, Component] = {}
     tables: dict[str, dict[str, Parameter]] = {}
     for instance in INSTANCES:
         path = foreign[instance] or built[models[instance]]
-        model, table = fmu_parameters(
-            path, source, f"{instance}.fmu" if foreign[instance] else instance, instance
-        )
+        key = f"{instance}.fmu" if foreign[instance] else instance
+        section_key = instance
+        if instance == "controller" and law is not None:
+            key, section_key = "controller.law", "controller.parameters"
+        model, table = fmu_parameters(path, source, key, instance)
         tables[instance] = table
-        values = _section(source, instance, sections[instance], table)
+        values = _section(source, section_key, sections[instance], table)
         if instance == "controller" and remote is not None:
             values = {**remote_values(source, remote, table), **values}
         if instance == "controller" and designed:
@@ -171,7 +184,7 @@ def load_scenario(
                     f"an FMU with the designed parameters ({missing[0]} is missing)",
                 )  # fmt: skip
             values = {**designed, **values}  # parameters given explicitly win
-        elif instance == "controller" and foreign[instance] is not None:
+        elif instance == "controller" and foreign[instance] is not None and info is not None:
             # an FMU from elsewhere gets the default design's gains it declares (ours have
             # them baked in as their parameters' start values)
             default = flatten_parameters(info.design())
@@ -199,8 +212,10 @@ def load_scenario(
     call_timeout = settings.pop("call_timeout")
     realtime = settings.pop("realtime")
     resolved = _resolved(document, settings)
-    resolved["controller"] = {"name": controller_id, **dict(document.get("controller") or {})}
-    resolved["controller"]["name"] = controller_id
+    resolved["controller"] = dict(document.get("controller") or {})
+    if info is not None:
+        resolved["controller"] = {"name": controller_id, **resolved["controller"]}
+        resolved["controller"]["name"] = controller_id
     return Scenario(
         source=source,
         description=document.get("description", ""),
@@ -382,6 +397,27 @@ def _settings(source: str, document: dict, stem: str) -> dict:
             realtime_section(source, document["realtime"]) if "realtime" in document else None
         ),
     }
+
+
+def _user_law(source: str, section: dict) -> tuple[UserLaw | None, dict]:
+    """``controller.law`` (popped and checked) and its ``controller.parameters``; the law
+    is the controller, so no other key of the section goes with it."""
+    if "law" not in section:
+        if "parameters" in section:
+            raise ScenarioError(source, "controller.parameters", section["parameters"],
+                                "parameters of a controller.law (a built-in law's are keys "
+                                "of controller)")  # fmt: skip
+        return None, {}
+    others = sorted(set(section) - {"law", "parameters"})
+    if others:
+        raise ScenarioError(
+            source, f"controller.{others[0]}", section[others[0]],
+            "no such key with controller.law (allowed: law, parameters)",
+        )  # fmt: skip
+    folder = None if source == "<scenario>" else Path(source).parent
+    law = read_law(source, section.pop("law"), folder)
+    values = mapping(source, "controller.parameters", section.pop("parameters", None) or {})
+    return law, dict(values)
 
 
 def _foreign_path(source: str, instance: str, section: dict) -> Path | None:
