@@ -12,6 +12,7 @@ import numpy as np
 from pendulum3d.controllers.registry import CONTROLLERS, controller_title
 from pendulum3d.cosim.metrics import comparison_metrics, default_window_start
 from pendulum3d.cosim.scenario import Scenario, load_scenario
+from pendulum3d.cosim.user_law import absolute_law
 
 #: Columns of the printed table: (metric key, header, format).
 TABLE = (
@@ -41,8 +42,14 @@ class ControllerRun:
 
 
 def default_controllers(scenario: Scenario) -> list[str]:
-    """The controllers designed for the scenario's problem (regulation or tracking)."""
-    return [cid for cid, info in CONTROLLERS.items() if info.problem == scenario.problem]
+    """The controllers designed for the scenario's problem (regulation or tracking), after
+    the scenario's own law (``file.py:Class``) if it has one."""
+    ids = [cid for cid, info in CONTROLLERS.items() if info.problem == scenario.problem]
+    law = scenario.document["controller"].get("law")
+    if law is not None:
+        folder = Path(scenario.source).parent if scenario.source != "<scenario>" else Path.cwd()
+        ids.insert(0, absolute_law(law, folder))
+    return ids
 
 
 def _comparison_table(scenario: Scenario, columns: dict, metrics: dict) -> dict:
@@ -95,16 +102,16 @@ def compare(
         columns=True,
     )
     runs = []
-    for cid in ids:
-        case, reply = replies[cid]
+    for label in study.controllers:  # a law's is its class name
+        case, reply = replies[label]
         if reply["metrics"] is None:
-            raise CompareError(f"{scenario.source}: controller {cid}: {reply['message']}")
+            raise CompareError(f"{scenario.source}: controller {label}: {reply['message']}")
         columns = {
             name: np.frombuffer(data, dtype=np.dtype(dtype))
             for name, (dtype, data) in reply["columns"].items()
         }
         table = _comparison_table(case.scenario, columns, reply["metrics"])
-        runs.append(ControllerRun(cid, columns, reply["metrics"], table))
+        runs.append(ControllerRun(label, columns, reply["metrics"], table))
     return scenario, runs
 
 

@@ -36,7 +36,7 @@ from pendulum3d.fmus.controller import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 from pendulum3d.fmus.glue import UNITS
 from pendulum3d.fmus.user_controller import LAW_FOLDER, UserLawSlave
 
-__all__ = ["UserLaw", "build_law", "law_label", "read_law"]
+__all__ = ["LAW_KEYS", "UserLaw", "absolute_law", "build_law", "is_law", "law_label", "read_law"]
 
 #: What ``controller.law`` allows.
 LAW_FORMAT = "path/to/file.py:ClassName (a Python file relative to the scenario file)"
@@ -69,10 +69,21 @@ class UserLaw:
     class_name: str
     declared: dict
 
-    @property
-    def value(self) -> str:
-        """``controller.law`` as it reads from anywhere (absolute path)."""
-        return f"{self.path}:{self.class_name}"
+
+#: The keys of a ``controller`` section with a law.
+LAW_KEYS = ("law", "parameters")
+
+
+def is_law(controller: str) -> bool:
+    """Whether ``controller`` (a controller id, as on the command line) names a law."""
+    return isinstance(controller, str) and ".py:" in controller
+
+
+def absolute_law(value: str, folder: Path) -> str:
+    """``file.py:Class`` with the file made absolute against ``folder``."""
+    file_part, _, class_name = value.rpartition(":")
+    path = Path(file_part).expanduser()
+    return f"{path if path.is_absolute() else (folder / path).resolve()}:{class_name}"
 
 
 def law_label(value: str) -> str:
@@ -147,11 +158,10 @@ def _check_methods(source: str, key: str, value: str, law: type) -> None:
         try:
             inspect.signature(function).bind(None, *[0.0] * arguments)
         except (TypeError, ValueError):
-            wanted = "reset()" if method == "reset" else STEP_SIGNATURE
-            has = "has no" if function is None else "has another"
+            problem = "has no" if function is None else "has another signature of"
             raise ScenarioError(
                 source, key, value,
-                f"a class with reset() and {STEP_SIGNATURE} ({law.__name__} {has} {wanted})",
+                f"a class with reset() and {STEP_SIGNATURE} ({law.__name__} {problem} {method})",
             ) from None  # fmt: skip
 
 

@@ -26,7 +26,10 @@ def add_parser(subparsers) -> None:
         "scenario", type=Path, help="scenario YAML file, or the name of a shipped one"
     )
     parser.add_argument(
-        "--controllers", metavar="A,B,...", help="comma-separated controller ids (see `cosim list`)"
+        "--controllers",
+        metavar="A,B,...",
+        help="comma-separated controller ids (see `cosim list`) or laws file.py:Class "
+        "(docs/own-controller.md); default: the scenario's law, then those of its problem",
     )
     parser.add_argument(
         "--out",

@@ -29,7 +29,9 @@ def add_parser(subparsers) -> None:
         "--ssp", type=Path, required=True, metavar="FILE", help="the .ssp archive to write"
     )
     parser.add_argument(
-        "--controller", metavar="ID", help="controller id overriding the scenario's"
+        "--controller",
+        metavar="ID",
+        help="controller id or law file.py:Class overriding the scenario's",
     )
     parser.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
     parser.set_defaults(main=main)

@@ -40,7 +40,8 @@ def add_parser(subparsers) -> None:
     parser.add_argument(
         "--controller",
         metavar="ID",
-        help="controller id overriding the scenario's (see `cosim list`)",
+        help="controller id overriding the scenario's (see `cosim list`), or a law "
+        "file.py:Class (docs/own-controller.md)",
     )
     parser.add_argument("--stop-time", type=float, metavar="S", help="simulated time [s]")
     parser.add_argument(

@@ -60,7 +60,7 @@ from pendulum3d.cosim.system import (
     share_parameters,
 )
 from pendulum3d.cosim.time_grid import default_output_interval, whole_multiple
-from pendulum3d.cosim.user_law import UserLaw, build_law, law_label, read_law
+from pendulum3d.cosim.user_law import LAW_KEYS, build_law, law_label, read_law
 from pendulum3d.fmus.catalogue import FMUS
 
 __all__ = [
@@ -157,10 +157,12 @@ def load_scenario(
         instance: _foreign_path(source, instance, sections[instance]) for instance in INSTANCES
     }
     if law is not None:
-        foreign["controller"] = build_law(law, fmu_dir)
+        if foreign["controller"] is None:  # else the law's FMU as built (a study's worker)
+            folder = None if source == "<scenario>" else Path(source).parent
+            foreign["controller"] = build_law(read_law(source, law, folder), fmu_dir)
         sections["controller"] = law_values
     if controller_id is None:
-        controller_id = law_label(law.value) if law is not None else foreign["controller"].stem
+        controller_id = law_label(law) if law is not None else foreign["controller"].stem
     ours = {models[i] for i in INSTANCES if foreign[i] is None} | _our_system_fmus(document)
     built = build_all(fmu_dir, only=ours)
     components: dict[str, Component] = {}
@@ -399,25 +401,24 @@ def _settings(source: str, document: dict, stem: str) -> dict:
     }
 
 
-def _user_law(source: str, section: dict) -> tuple[UserLaw | None, dict]:
-    """``controller.law`` (popped and checked) and its ``controller.parameters``; the law
-    is the controller, so no other key of the section goes with it."""
+def _user_law(source: str, section: dict) -> tuple[str | None, dict]:
+    """``controller.law`` (popped) and its ``controller.parameters``.  The law is the
+    controller: no other key goes with it but ``fmu``, the law's FMU as built (how a
+    study's workers receive it)."""
     if "law" not in section:
         if "parameters" in section:
             raise ScenarioError(source, "controller.parameters", section["parameters"],
                                 "parameters of a controller.law (a built-in law's are keys "
                                 "of controller)")  # fmt: skip
         return None, {}
-    others = sorted(set(section) - {"law", "parameters"})
+    others = sorted(set(section) - {*LAW_KEYS, "fmu"})
     if others:
         raise ScenarioError(
             source, f"controller.{others[0]}", section[others[0]],
-            "no such key with controller.law (allowed: law, parameters)",
+            f"no such key with controller.law (allowed: {', '.join(LAW_KEYS)})",
         )  # fmt: skip
-    folder = None if source == "<scenario>" else Path(source).parent
-    law = read_law(source, section.pop("law"), folder)
     values = mapping(source, "controller.parameters", section.pop("parameters", None) or {})
-    return law, dict(values)
+    return section.pop("law"), dict(values)
 
 
 def _foreign_path(source: str, instance: str, section: dict) -> Path | None:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from pendulum3d.cosim.master import ALGORITHMS
 from pendulum3d.cosim.scenario.schema import ScenarioError, mapping, number
+from pendulum3d.cosim.user_law import LAW_KEYS, absolute_law, is_law
 
 
 def apply_overrides(
@@ -27,8 +30,18 @@ def apply_overrides(
         document["algorithm"] = algorithm
     if controller is not None:
         section = mapping(source, "controller", document.get("controller") or {})
-        document["controller"] = {
-            "name": controller,
-            **{key: value for key, value in section.items() if key != "name"},
-        }
+        document["controller"] = with_controller(section, controller, Path.cwd())
     return document
+
+
+def with_controller(section: dict, controller: str, folder: Path) -> dict:
+    """The ``controller`` section ``section`` running ``controller`` instead.
+
+    ``controller`` is a built-in id (it keeps the section's other keys, a built-in law's
+    parameters and design, or ``fmu``) or a law ``file.py:Class`` (relative to ``folder``),
+    which replaces the section.
+    """
+    if is_law(controller):
+        return {"law": absolute_law(controller, folder)}
+    kept = {key: value for key, value in section.items() if key not in ("name", *LAW_KEYS)}
+    return {"name": controller, **kept}

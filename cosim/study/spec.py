@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from pendulum3d.cosim.scenario import Scenario, ScenarioError, load_scenario, read_document
+from pendulum3d.cosim.scenario.overrides import with_controller
 from pendulum3d.cosim.scenario.schema import (
     INSTANCES,
     is_number,
@@ -45,6 +46,7 @@ from pendulum3d.cosim.scenario.schema import (
     shipped_or_given,
     unknown_key,
 )
+from pendulum3d.cosim.user_law import absolute_law, is_law
 
 #: The keys of a study file.
 STUDY_KEYS = (
@@ -222,7 +224,8 @@ def load_study(
                         source, "vary", values, f"distinct cases (case {seen[case_id]} is the same)"
                     )
                 seen[case_id] = len(cases)
-                cases.append(Case(case_id, len(cases), controller, values, case_document, scenario))
+                label = scenario.controller_id  # a law's: its class name
+                cases.append(Case(case_id, len(cases), label, values, case_document, scenario))
     if timeout is None:
         longest = max(case.scenario.stop_time for case in cases)
         timeout = TIMEOUT_BASE_S + TIMEOUT_PER_SIMULATED_S * longest
@@ -231,7 +234,7 @@ def load_study(
         name=name,
         description=description,
         base=base,
-        controllers=controllers,
+        controllers=list(dict.fromkeys(case.controller for case in cases)),
         grid=grid,
         sampled=sampled,
         n_samples=n_samples,
@@ -275,6 +278,9 @@ def _absolute_fmu_paths(document: dict, folder: Path) -> dict:
         if isinstance(section, dict) and isinstance(section.get("fmu"), str):
             path = Path(section["fmu"])
             section["fmu"] = str(path if path.is_absolute() else (folder / path).resolve())
+    section = document.get("controller")
+    if isinstance(section, dict) and is_law(section.get("law")):
+        section["law"] = absolute_law(section["law"], folder)
     return document
 
 
@@ -289,8 +295,11 @@ def _controllers(source: str, document: dict, base: dict) -> list[str]:
     if not isinstance(value, list) or not value:
         raise ScenarioError(source, "controllers", value, "a non-empty list of controller ids")
     for name in value:
-        if name not in CONTROLLERS:
-            raise ScenarioError(source, "controllers", name, f"one of {', '.join(CONTROLLERS)}")
+        if name not in CONTROLLERS and not is_law(name):
+            raise ScenarioError(
+                source, "controllers", name,
+                f"one of {', '.join(CONTROLLERS)}, or a law file.py:Class",
+            )  # fmt: skip
     if len(set(value)) != len(value):
         raise ScenarioError(source, "controllers", value, "each controller once")
     return list(value)
@@ -402,14 +411,8 @@ def _case_document(
             ) from None
     if controller is not None:
         section = document.get("controller")
-        document["controller"] = {
-            "name": controller,
-            **{
-                k: v
-                for k, v in (section if isinstance(section, dict) else {}).items()
-                if k != "name"
-            },
-        }
+        section = section if isinstance(section, dict) else {}
+        document["controller"] = with_controller(section, controller, folder)
     if stop_time is not None:
         document["stop_time"] = stop_time
     return _absolute_fmu_paths(document, folder)
