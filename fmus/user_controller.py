@@ -12,7 +12,9 @@ At initialisation the shell loads the file (once per process and build: the modu
 after the shell's module, which carries the build digest), makes the law with no
 arguments, sets each parameter as an attribute of it and calls ``reset()``.  An exception in
 the user's code reaches the FMU binary, which reports it as fmi2Error with its type, message
-and the innermost frame of the FMU's files: ``user_law/<file name>, line n``.
+and the innermost frame of the FMU's files: ``user_law/<file name>, line n``; one raised
+while the law is made is raised again by the first step, so that it ends the run as any
+error of the law does.
 
 This module is bundled into the FMU like the glue, so it imports nothing but the standard
 library and the glue.
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import importlib.util
 import sys
+from functools import partial
 from pathlib import Path
 from typing import ClassVar
 
@@ -83,5 +86,27 @@ class UserLawSlave(ControllerSlave):
         return module
 
     def exit_initialization_mode(self):
-        self.law = self.make_law()
+        try:
+            self.law = self.make_law()
+        except Exception as error:  # noqa: BLE001 - the user's, reported by the first step
+            # as an error of the run (fmu_error at t = 0, the results kept), with the frames
+            # of the user's file in its traceback
+            self._step = partial(_raise, error)
+            return
         self._step = self.law.step
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        voltages = self._step(
+            self.psi, self.vartheta, self.x, self.y, self.r_x, self.r_y, step_size
+        )
+        try:
+            self.V_x, self.V_y = voltages
+        except (TypeError, ValueError):
+            raise TypeError(
+                f"{self.law_class}.step returned {voltages!r}, not the voltages (V_x, V_y)"
+            ) from None
+        return True
+
+
+def _raise(error: Exception, *arguments) -> None:
+    raise error

@@ -103,18 +103,38 @@ def test_the_fmu_is_rebuilt_when_the_file_changes_and_only_then(constant, tmp_pa
     assert np.all(run.columns["controller.V_x"][1:] == 4.25)
 
 
-def test_an_exception_in_the_law_is_an_fmu_error_naming_the_file_and_line(tmp_path, capsys):
-    (tmp_path / "failing.py").write_text(FAILING)
+@pytest.mark.parametrize(
+    ("text", "expected", "steps"),
+    [
+        (
+            FAILING,
+            "ZeroDivisionError: float division by zero (user_law/failing.py, line 9, in step)",
+            5,
+        ),
+        (
+            "import math\n\n\nclass Failing:\n    def reset(self):\n"
+            "        self.k = math.sqrt(-1.0)\n\n    def step(self, *signals):\n"
+            "        return 0.0, 0.0\n",
+            "ValueError: math domain error (user_law/failing.py, line 6, in reset)",
+            0,  # raised while the law was made, reported by the first step
+        ),
+        (
+            FAILING.replace("return 0.0, 0.0", "return 0.0"),
+            "TypeError: Failing.step returned 0.0, not the voltages (V_x, V_y)",
+            0,
+        ),
+    ],
+)
+def test_an_exception_in_the_law_is_an_fmu_error_naming_the_file_and_line(
+    tmp_path, capsys, text, expected, steps
+):
+    (tmp_path / "failing.py").write_text(text)
     path = scenario_with(tmp_path, {"law": "failing.py:Failing"})
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out)]) == 1
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["stop_reason"] == "fmu_error"
-    assert metrics["simulated_time_s"] == pytest.approx(0.005)  # five steps went well
-    assert (
-        "ZeroDivisionError: float division by zero (user_law/failing.py, line 9, in step)"
-        in (metrics["stop_message"])
-    )
+    assert metrics["stop_reason"] == "fmu_error" and metrics["steps"] == steps
+    assert expected in metrics["stop_message"]
     assert "Traceback" not in capsys.readouterr().err
 
 
