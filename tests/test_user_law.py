@@ -79,6 +79,15 @@ def test_a_law_becomes_a_controller_fmu_with_its_parameters(constant, tmp_path):
         assert archive.read("resources/user_law/constant.py").decode() == CONSTANT
 
 
+def test_the_fmu_goes_to_cosim_fmu_dir_never_into_the_package(constant, tmp_path, monkeypatch):
+    from pendulum3d.fmus.catalogue import FMUS_ROOT
+
+    monkeypatch.setenv("COSIM_FMU_DIR", str(tmp_path / "elsewhere"))
+    path = load_scenario(constant).components["controller"].fmu
+    assert path.parent == tmp_path / "elsewhere"
+    assert not list(FMUS_ROOT.rglob("Constant-*.fmu"))
+
+
 def test_the_scenario_sets_the_law_parameters_and_reset_runs_once(constant, tmp_path):
     document = yaml.safe_load(constant.read_text())
     document["controller"]["parameters"] = {"gain": 3.5}
