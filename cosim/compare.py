@@ -12,7 +12,7 @@ import numpy as np
 from pendulum3d.controllers.registry import CONTROLLERS, controller_title
 from pendulum3d.cosim.metrics import comparison_metrics, default_window_start
 from pendulum3d.cosim.scenario import Scenario, load_scenario
-from pendulum3d.cosim.user_law import absolute_law
+from pendulum3d.cosim.scenario.user_law import absolute_law
 
 #: Columns of the printed table: (metric key, header, format).
 TABLE = (

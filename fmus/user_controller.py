@@ -4,7 +4,7 @@ A user's law is a class in a Python file of its own with ``reset()`` and
 ``step(psi, vartheta, x, y, r_x, r_y, h) -> (V_x, V_y)``, the interface of the package's
 laws; it may declare parameters as a class attribute
 ``parameters = {name: (default, unit, description)}``.  The build
-(:mod:`pendulum3d.cosim.user_law`) bundles the file into the FMU as
+(:mod:`pendulum3d.cosim.scenario.user_law`) bundles the file into the FMU as
 ``resources/user_law/<file name>`` and generates a shell that subclasses
 :class:`UserLawSlave` with the declared parameters as FMU parameters.
 

@@ -164,7 +164,7 @@ def test_an_exception_in_the_law_is_an_fmu_error_naming_the_file_and_line(
         (
             "law.py:Law",
             {"law.py": CONSTANT.replace("Constant", "Law").replace('"V"', '"volt"')},
-            "a unit of a number of",
+            "a number's unit, one of",
         ),
         (
             "law.py:Law",

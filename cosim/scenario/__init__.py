@@ -49,6 +49,7 @@ from pendulum3d.cosim.scenario.schema import (
     unknown_key,
 )
 from pendulum3d.cosim.scenario.system_section import as_fmi2_kinds, read_system
+from pendulum3d.cosim.scenario.user_law import LAW_KEYS, build_law, law_label, read_law
 from pendulum3d.cosim.system import (
     DEFAULT_FALL_LIMIT_DEG,
     DEFAULT_FMUS,
@@ -60,7 +61,6 @@ from pendulum3d.cosim.system import (
     share_parameters,
 )
 from pendulum3d.cosim.time_grid import default_output_interval, whole_multiple
-from pendulum3d.cosim.user_law import LAW_KEYS, build_law, law_label, read_law
 from pendulum3d.fmus.catalogue import FMUS
 
 __all__ = [

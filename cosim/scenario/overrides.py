@@ -6,7 +6,7 @@ from pathlib import Path
 
 from pendulum3d.cosim.master import ALGORITHMS
 from pendulum3d.cosim.scenario.schema import ScenarioError, mapping, number
-from pendulum3d.cosim.user_law import LAW_KEYS, absolute_law, is_law
+from pendulum3d.cosim.scenario.user_law import LAW_KEYS, absolute_law, is_law
 
 
 def apply_overrides(

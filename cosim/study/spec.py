@@ -46,7 +46,7 @@ from pendulum3d.cosim.scenario.schema import (
     shipped_or_given,
     unknown_key,
 )
-from pendulum3d.cosim.user_law import absolute_law, is_law
+from pendulum3d.cosim.scenario.user_law import absolute_law, is_law
 
 #: The keys of a study file.
 STUDY_KEYS = (

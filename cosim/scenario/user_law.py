@@ -189,7 +189,7 @@ def _declaration(source: str, key: str, value: str, law: type) -> dict:
             raise ScenarioError(source, key, value, f"{where}: a number, bool or str default)")
         if unit not in ("", *UNITS) or (unit and not isinstance(typed, float)):
             units = ", ".join(UNITS)
-            raise ScenarioError(source, key, value, f"{where}: a unit of a number of: {units})")
+            raise ScenarioError(source, key, value, f"{where}: a number's unit, one of {units})")
         if not isinstance(description, str):
             raise ScenarioError(source, key, value, f"{where}: a str description)")
         checked[name] = (typed, unit, description)
