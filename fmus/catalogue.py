@@ -32,7 +32,8 @@ class FmuSource:
     glue : tuple of str
         The glue modules of ``fmus/`` it bundles (``pendulum3d/fmus/<file>`` in resources).
     resource_files : tuple of (Path, str)
-        Further files, each with its path inside ``resources/`` (a user's control law).
+        Further Python files, each with its path inside ``resources/`` (a user's control
+        law); their imports of ``pendulum3d.`` are renamed as the bundled modules' are.
     """
 
     model_identifier: str

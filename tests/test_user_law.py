@@ -58,6 +58,19 @@ def scenario_with(folder: Path, controller: dict, stop_time: float = 0.02) -> Pa
     return path
 
 
+@pytest.fixture(scope="module")
+def law_fmus(tmp_path_factory) -> Path:
+    """The FMU folder of this module's runs (not the package's, which `cosim check` checks)."""
+    return tmp_path_factory.mktemp("law-fmus")
+
+
+@pytest.fixture
+def in_law_fmus(law_fmus, monkeypatch) -> Path:
+    """The command line builds into :func:`law_fmus`."""
+    monkeypatch.setenv("COSIM_FMU_DIR", str(law_fmus))
+    return law_fmus
+
+
 @pytest.fixture
 def constant(tmp_path) -> Path:
     (tmp_path / "laws").mkdir()
@@ -65,8 +78,8 @@ def constant(tmp_path) -> Path:
     return scenario_with(tmp_path, {"law": "laws/constant.py:Constant"})
 
 
-def test_a_law_becomes_a_controller_fmu_with_its_parameters(constant, tmp_path):
-    fmus = tmp_path / "fmus"
+def test_a_law_becomes_a_controller_fmu_with_its_parameters(constant, tmp_path, law_fmus):
+    fmus = law_fmus
     scenario = load_scenario(constant, fmu_dir=fmus)
     controller = scenario.components["controller"]
     assert controller.fmu.parent == fmus and controller.fmu.name.startswith("Constant-")
@@ -88,19 +101,19 @@ def test_the_fmu_goes_to_cosim_fmu_dir_never_into_the_package(constant, tmp_path
     assert not list(FMUS_ROOT.rglob("Constant-*.fmu"))
 
 
-def test_the_scenario_sets_the_law_parameters_and_reset_runs_once(constant, tmp_path):
+def test_the_scenario_sets_the_law_parameters_and_reset_runs_once(constant, tmp_path, law_fmus):
     document = yaml.safe_load(constant.read_text())
     document["controller"]["parameters"] = {"gain": 3.5}
     constant.write_text(yaml.safe_dump(document))
-    run = run_scenario(constant, write=False, fmu_dir=tmp_path / "fmus")
+    run = run_scenario(constant, write=False, fmu_dir=law_fmus)
     assert run.metrics["completed"] and run.metrics["controller"] == "Constant"
     V_x, V_y = run.columns["controller.V_x"], run.columns["controller.V_y"]
     assert V_x[0] == 0.0 and np.all(V_x[1:] == 3.5)  # outputs of the first step from t = 0
     assert np.all(V_y[1:] == -3.5 + 1.0)
 
 
-def test_the_fmu_is_rebuilt_when_the_file_changes_and_only_then(constant, tmp_path):
-    fmus = tmp_path / "fmus"
+def test_the_fmu_is_rebuilt_when_the_file_changes_and_only_then(constant, tmp_path, law_fmus):
+    fmus = law_fmus
     path = load_scenario(constant, fmu_dir=fmus).components["controller"].fmu
     built = path.stat().st_mtime_ns
     assert load_scenario(constant, fmu_dir=fmus).components["controller"].fmu == path
@@ -135,7 +148,7 @@ def test_the_fmu_is_rebuilt_when_the_file_changes_and_only_then(constant, tmp_pa
     ],
 )
 def test_an_exception_in_the_law_is_an_fmu_error_naming_the_file_and_line(
-    tmp_path, capsys, text, expected, steps
+    tmp_path, capsys, in_law_fmus, text, expected, steps
 ):
     (tmp_path / "failing.py").write_text(text)
     path = scenario_with(tmp_path, {"law": "failing.py:Failing"})
@@ -173,7 +186,9 @@ def test_an_exception_in_the_law_is_an_fmu_error_naming_the_file_and_line(
         ),
     ],
 )
-def test_a_law_that_is_not_there_is_one_line_of_bad_input(tmp_path, capsys, law, files, expected):
+def test_a_law_that_is_not_there_is_one_line_of_bad_input(
+    tmp_path, capsys, in_law_fmus, law, files, expected
+):
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     path = scenario_with(tmp_path, {"law": law})
@@ -184,21 +199,23 @@ def test_a_law_that_is_not_there_is_one_line_of_bad_input(tmp_path, capsys, law,
     assert not (tmp_path / "out").exists()
 
 
-def test_a_law_takes_no_other_controller_key_and_parameters_need_a_law(constant, tmp_path):
+def test_a_law_takes_no_other_controller_key_and_parameters_need_a_law(
+    constant, tmp_path, law_fmus
+):
     document = yaml.safe_load(constant.read_text())
     document["controller"]["design"] = {"Q_diag": [1.0]}
     with pytest.raises(ScenarioError, match="controller.design: .* no such key with controller.la"):
-        load_scenario(document, fmu_dir=tmp_path / "fmus")
+        load_scenario(document, fmu_dir=law_fmus)
     document["controller"] = {"name": "pid", "parameters": {"gain": 1.0}}
     with pytest.raises(ScenarioError, match="controller.parameters: .* parameters of a contr"):
-        load_scenario(document, fmu_dir=tmp_path / "fmus")
+        load_scenario(document, fmu_dir=law_fmus)
     document["controller"] = {"law": f"{tmp_path}/laws/constant.py:Constant",
                               "parameters": {"gian": 1.0}}  # fmt: skip
     with pytest.raises(ScenarioError, match="controller.parameters.gian: .* did you mean 'gain'"):
-        load_scenario(document, fmu_dir=tmp_path / "fmus")
+        load_scenario(document, fmu_dir=law_fmus)
 
 
-def test_the_command_line_and_studies_run_a_law_or_a_built_in_instead(constant, tmp_path):
+def test_the_command_line_and_studies_run_a_law_or_a_built_in_instead(constant, tmp_path, law_fmus):
     document = yaml.safe_load(constant.read_text())
     assert apply_overrides(document, str(constant), "pid")["controller"] == {"name": "pid"}
     law = str(tmp_path / "laws" / "constant.py") + ":Constant"
@@ -206,16 +223,16 @@ def test_the_command_line_and_studies_run_a_law_or_a_built_in_instead(constant, 
     assert apply_overrides(on_law, str(constant), law)["controller"] == {"law": law}
     study = load_study(
         {"scenario": str(constant), "controllers": [law, "state_feedback"]},
-        fmu_dir=tmp_path / "fmus",
+        fmu_dir=law_fmus,
     )
     assert study.controllers == ["Constant", "state_feedback"]
     assert [case.scenario.controller_id for case in study.cases] == study.controllers
-    default = load_study({"scenario": str(constant)}, fmu_dir=tmp_path / "fmus")
+    default = load_study({"scenario": str(constant)}, fmu_dir=law_fmus)
     assert default.controllers == ["Constant"]
 
 
-def test_export_ssp_carries_the_law_fmu(constant, tmp_path):
-    ssp = export_ssp(constant, tmp_path / "law.ssp", fmu_dir=tmp_path / "fmus")
+def test_export_ssp_carries_the_law_fmu(constant, tmp_path, law_fmus):
+    ssp = export_ssp(constant, tmp_path / "law.ssp", fmu_dir=law_fmus)
     with zipfile.ZipFile(ssp) as archive:
         names = archive.namelist()
     assert any(name.startswith("resources/Constant-") for name in names), names
@@ -235,9 +252,9 @@ def test_a_foreign_controller_fmu_needs_no_name(tmp_path, fmu_dir):
 
 
 @pytest.mark.slow
-def test_the_shipped_example_law_balances_regulation(tmp_path):
+def test_the_shipped_example_law_balances_regulation(tmp_path, law_fmus):
     """docs/examples/balance.py on regulation.yaml (20 s, camera in the loop)."""
-    run = run_scenario(EXAMPLES / "regulation_balance.yaml", write=False, fmu_dir=tmp_path / "fmus")
+    run = run_scenario(EXAMPLES / "regulation_balance.yaml", write=False, fmu_dir=law_fmus)
     metrics = run.metrics
     assert metrics["completed"] and not metrics["fell"]
     assert metrics["max_abs_psi_deg"] == pytest.approx(1.72, abs=1e-3)  # the initial angle
@@ -246,17 +263,18 @@ def test_the_shipped_example_law_balances_regulation(tmp_path):
     assert metrics["rms_psi_window_deg"] < 0.01 and metrics["rms_vartheta_window_deg"] < 0.01
 
 
-def test_compare_runs_the_scenario_law_first_as_run_scenario_does(tmp_path):
+def test_compare_runs_the_scenario_law_first_as_run_scenario_does(tmp_path, law_fmus):
     from pendulum3d.cosim.compare import compare, default_controllers
 
     shutil.copy(EXAMPLES / "balance.py", tmp_path / "balance.py")
     path = scenario_with(tmp_path, {"law": "balance.py:Balance"}, stop_time=1.0)
-    scenario, runs = compare(path, [f"{tmp_path}/balance.py:Balance", "pid"], workers=2)
+    laws = [f"{tmp_path}/balance.py:Balance", "pid"]
+    scenario, runs = compare(path, laws, workers=2, fmu_dir=law_fmus)
     assert [run.controller for run in runs] == ["Balance", "pid"]
     law = f"{(tmp_path / 'balance.py').resolve()}:Balance"
     assert default_controllers(scenario) == [law, "pid", "state_feedback",
                                              "feedback_linearization", "mrac"]  # fmt: skip
-    alone = run_scenario(path, write=False)
+    alone = run_scenario(path, write=False, fmu_dir=law_fmus)
     for name, values in alone.columns.items():
         np.testing.assert_array_equal(runs[0].columns[name], values)  # bit for bit
     assert runs[0].metrics["controller"] == "Balance" and not runs[0].metrics["fell"]
