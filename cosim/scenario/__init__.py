@@ -49,7 +49,14 @@ from pendulum3d.cosim.scenario.schema import (
     unknown_key,
 )
 from pendulum3d.cosim.scenario.system_section import as_fmi2_kinds, read_system
-from pendulum3d.cosim.scenario.user_law import LAW_KEYS, build_law, law_label, read_law
+from pendulum3d.cosim.scenario.user_law import (
+    LAW_FORMAT,
+    LAW_KEYS,
+    build_law,
+    is_law,
+    law_label,
+    read_law,
+)
 from pendulum3d.cosim.system import (
     DEFAULT_FALL_LIMIT_DEG,
     DEFAULT_FMUS,
@@ -128,7 +135,8 @@ def load_scenario(
     law, law_values = _user_law(source, sections["controller"])
     controller_id = sections["controller"].pop("name", None)
     own_fmu = law is not None or "fmu" in sections["controller"]
-    if not (own_fmu and controller_id is None) and controller_id not in CONTROLLERS:
+    known = isinstance(controller_id, str) and controller_id in CONTROLLERS
+    if not known and not (own_fmu and controller_id is None):
         where = (
             ("command line", "--controller")
             if controller is not None
@@ -417,8 +425,11 @@ def _user_law(source: str, section: dict) -> tuple[str | None, dict]:
             source, f"controller.{others[0]}", section[others[0]],
             f"no such key with controller.law (allowed: {', '.join(LAW_KEYS)})",
         )  # fmt: skip
+    law = section.pop("law")
+    if not is_law(law):
+        raise ScenarioError(source, "controller.law", law, LAW_FORMAT)
     values = mapping(source, "controller.parameters", section.pop("parameters", None) or {})
-    return section.pop("law"), dict(values)
+    return law, dict(values)
 
 
 def _foreign_path(source: str, instance: str, section: dict) -> Path | None:
