@@ -9,9 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulum3d.controllers.registry import CONTROLLERS
+from pendulum3d.controllers.registry import CONTROLLERS, controller_title
 from pendulum3d.cosim.metrics import comparison_metrics, default_window_start
 from pendulum3d.cosim.scenario import Scenario, load_scenario
+from pendulum3d.cosim.scenario.user_law import absolute_law
+from pendulum3d.cosim.system import DEFAULT_FMUS
 
 #: Columns of the printed table: (metric key, header, format).
 TABLE = (
@@ -42,13 +44,20 @@ class ControllerRun:
 
 def default_controllers(scenario: Scenario) -> list[str]:
     """The controllers designed for the scenario's problem (regulation or tracking) and
-    for its plant (the single or the double pendulum)."""
-    plant = CONTROLLERS[scenario.controller_id].plant
-    return [
+    for its plant (the single or the double pendulum), after the scenario's own law
+    (``file.py:Class``, a law of the single pendulum) if it has one."""
+    info = CONTROLLERS.get(scenario.controller_id)
+    plant = info.plant if info is not None else DEFAULT_FMUS["plant"]
+    ids = [
         cid
-        for cid, info in CONTROLLERS.items()
-        if info.problem == scenario.problem and info.plant == plant
+        for cid, other in CONTROLLERS.items()
+        if other.problem == scenario.problem and other.plant == plant
     ]
+    law = scenario.document["controller"].get("law")
+    if law is not None:
+        folder = Path(scenario.source).parent if scenario.source != "<scenario>" else Path.cwd()
+        ids.insert(0, absolute_law(law, folder))
+    return ids
 
 
 def _comparison_table(scenario: Scenario, columns: dict, metrics: dict) -> dict:
@@ -101,16 +110,16 @@ def compare(
         columns=True,
     )
     runs = []
-    for cid in ids:
-        case, reply = replies[cid]
+    for label in study.controllers:  # a law's is its class name
+        case, reply = replies[label]
         if reply["metrics"] is None:
-            raise CompareError(f"{scenario.source}: controller {cid}: {reply['message']}")
+            raise CompareError(f"{scenario.source}: controller {label}: {reply['message']}")
         columns = {
             name: np.frombuffer(data, dtype=np.dtype(dtype))
             for name, (dtype, data) in reply["columns"].items()
         }
         table = _comparison_table(case.scenario, columns, reply["metrics"])
-        runs.append(ControllerRun(cid, columns, reply["metrics"], table))
+        runs.append(ControllerRun(label, columns, reply["metrics"], table))
     return scenario, runs
 
 
@@ -146,7 +155,7 @@ def write_comparison(out_dir: Path, scenario: Scenario, runs: list[ControllerRun
         for run in runs:
             write_csv(staging / f"{run.controller}.csv", run.columns)
         plot_runs(
-            [(CONTROLLERS[run.controller].title, run.columns) for run in runs],
+            [(controller_title(run.controller), run.columns) for run in runs],
             staging,
             title=f"{scenario.name} (comparison)",
         )
