@@ -18,8 +18,10 @@ The algorithm, per macro step k from t_k to t_k + h:
 Everything the loop needs is resolved before it starts: value references and ctypes
 arrays per instance, a copy plan per input, the FMI calls as closures over ready ctypes
 arguments, and for each phase of the cycle of periods the list of due instances.  The loop
-itself (:meth:`Master._simulate`, one macro step in the order above) does no lookups by
-name and no allocation beyond Python floats.
+itself (:meth:`Session._steps`, one macro step in the order above) does no lookups by
+name and no allocation beyond Python floats.  A :class:`Session` advances a run in pieces
+(``advance_to(t)``), with the caller's inputs set between them; :meth:`Master.run` is one
+piece.
 
 The grid runs from the start time t_0 (t_k = t_0 + k h) to the stop time, which is always
 the last recorded row (:mod:`pendulum3d.cosim.time_grid`).  An FMU that asks to end the
@@ -38,9 +40,11 @@ from __future__ import annotations
 
 import ctypes
 import math
+import signal
 import threading
 import time as wall_clock
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -64,8 +68,9 @@ from pendulum3d.cosim.fmi import (
     reference_array,
 )
 from pendulum3d.cosim.fmu_archive import model_description
-from pendulum3d.cosim.signals import StopFlag
-from pendulum3d.cosim.time_grid import GridError, time_grid, whole_multiple
+from pendulum3d.cosim.signals import STOP_REASONS, StopFlag
+from pendulum3d.cosim.signals import describe as describe_signal
+from pendulum3d.cosim.time_grid import TOLERANCE, GridError, time_grid, whole_multiple
 from pendulum3d.cosim.watchdog import CallRecord, Watchdog
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -605,6 +610,10 @@ class Master:
         the run as a second Ctrl-C does (what was recorded is handed to ``on_abort`` of
         :meth:`run`, then the process exits with code 1): a call that never returns
         cannot be taken back.
+    external : sequence of str
+        ``instance.variable`` ports of the caller of a :class:`Session`: inputs it sets
+        between pieces (fed by no connection) and outputs of fast instances it reads
+        there (read after every step, as connected outputs are).
     """
 
     def __init__(
@@ -619,6 +628,7 @@ class Master:
         algebraic_loops: str = "delay",
         chunk_rows: int = CHUNK_ROWS,
         call_timeout: float | None = None,
+        external: Sequence[str] = (),
     ):
         if algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm {algorithm!r}: allowed {', '.join(ALGORITHMS)}")
@@ -636,6 +646,7 @@ class Master:
         self.limits = list(limits)
         self.chunk_rows = int(chunk_rows)
         self.call_timeout = call_timeout
+        self.external = list(external)
         self._log_sink = log
         self._log = LogSummary()
 
@@ -651,7 +662,8 @@ class Master:
         pace: Callable[[Callable], Callable] | None = None,
     ) -> MasterResult:
         """Instantiate, initialise, simulate from ``start_time`` to ``stop_time`` [s] and
-        free every instance.
+        free every instance: one :class:`Session` advanced to the stop time in one piece,
+        watched (Ctrl-C, SIGTERM, SIGHUP, ``call_timeout``).
 
         Parameters
         ----------
@@ -679,26 +691,24 @@ class Master:
             (:class:`pendulum3d.cosim.realtime.Pacer` waits there for the step's
             deadline); it may raise :class:`StopSimulation`.  None: the loop as it is.
         """
-        n_steps = time_grid(start_time, stop_time, self.step, self.output_interval).steps
-        instances: list[_Instance] = []
-        try:
-            for spec in self.specs:
-                fmu = self._open(spec)
-                every = 1 if spec.period is None else _multiple(spec.period, self.step, spec.name)
-                instances.append(_Instance(spec, fmu, every))
-            self._calls = CallRecord(start_time)
-            self._connect({instance.name: instance for instance in instances}, self._calls)
-            self._handle_loops(instances)
-            self._report_unconnected(instances)
-            for instance, spec in zip(instances, self.specs, strict=True):
-                instance.fmu.set_start_values(spec.start_values)
-                instance.fmu.initialize(start_time, stop_time)
-            return self._simulate(
-                instances, n_steps, start_time, progress, profile, sink, on_abort, pace
-            )
-        finally:
-            for instance in instances:
-                instance.fmu.close()
+        with self.session(stop_time, start_time, progress, profile, sink, pace) as session:
+            with session.watched(on_abort):
+                session.advance_to(stop_time)
+            return session.result()
+
+    def session(
+        self,
+        stop_time: float,
+        start_time: float = 0.0,
+        progress: Callable[[float], None] | None = None,
+        profile: bool = False,
+        sink: RowSink | None = None,
+        pace: Callable[[Callable], Callable] | None = None,
+    ) -> Session:
+        """Instantiate and initialise every instance: a run at ``start_time`` that the
+        caller advances in pieces (:meth:`Session.advance_to`); the parameters are those
+        of :meth:`run`.  Use it as a context manager, which frees the instances."""
+        return Session(self, stop_time, start_time, progress, profile, sink, pace)
 
     # -- preparation ---------------------------------------------------------------------------
     def _open(self, spec: InstanceSpec):
@@ -722,6 +732,7 @@ class Master:
             if source_variable not in source.connected:
                 source.connected.append(source_variable)
             by_name[target_name].inputs.append(target_variable)
+        self._expose(by_name)
         for instance in by_name.values():
             instance.prepare(self.step, calls)
         for connection in self.connections:
@@ -735,6 +746,22 @@ class Master:
                 target.typed_plan.append((target_values, target_index, source_values, source_index))
         for instance in by_name.values():
             instance.copy_inputs = instance.copier()
+
+    def _expose(self, by_name: dict[str, _Instance]) -> None:
+        """The ``external`` ports: inputs set by the caller, outputs it reads."""
+        fed = {connection.target for connection in self.connections}
+        for port in self.external:
+            name, _, variable = port.partition(".")
+            declared = by_name[name].fmu.variables.get(variable) if name in by_name else None
+            if declared is None or declared.causality not in ("input", "output"):
+                raise SystemDefinitionError(f"external {port!r}: no input or output of the system")
+            if declared.causality == "output":
+                if variable not in by_name[name].connected:
+                    by_name[name].connected.append(variable)
+            elif port in fed:
+                raise SystemDefinitionError(f"external {port!r}: a connection feeds that input")
+            else:
+                by_name[name].inputs.append(variable)
 
     def _report_unconnected(self, instances: list[_Instance]) -> None:
         """A message per input that no connection feeds, with the start value it keeps."""
@@ -762,135 +789,7 @@ class Master:
                 raise SystemDefinitionError(f"{text}; refused (algebraic_loops: refuse)")
             self._on_log(LogMessage(loop[0].split(".")[0], FMI2_WARNING, MASTER_CATEGORY, text))
 
-    # -- the loop ----------------------------------------------------------------------------
-    def _simulate(
-        self, instances, n_steps, start_time, progress, profile, sink, on_abort, pace=None
-    ) -> MasterResult:
-        h, record_every = self.step, self.record_every
-        rows = n_steps // record_every + 1 + (n_steps % record_every != 0)  # and the end
-        collector = ColumnCollector() if sink is None else None
-        recorder = _Recorder(instances, self.chunk_rows, self.limits, sink or collector, rows)
-        calls = recorder.calls = self._calls
-        timers = {instance.name: 0.0 for instance in instances}
-        for instance in instances:
-            instance.read_all(start_time)  # the outputs after initialisation, valid at t0
-            if profile:
-                instance.time_calls(timers)
-        # What is due in each phase of the cycle of periods, as ready callables (the loop
-        # runs 1000 times per simulated second, where attribute lookups would add up):
-        # the sampled instances' publishing, whether to record, and per due instance in order
-        # (copy_inputs or None without inputs, set_and_step, publish or None if sampled).
-        cycle = math.lcm(record_every, *(instance.every for instance in instances))
-        due = [[i for i in instances if phase % i.every == 0] for phase in range(cycle)]
-        publishing = [tuple(i.publish for i in phase_due if i.sampled) for phase_due in due]
-        recording = [phase % record_every == 0 for phase in range(cycle)]
-        stepping = [
-            tuple(
-                (
-                    i.copy_inputs if i.copy_plan or i.typed_plan else None,
-                    i.set_and_step,
-                    None if i.sampled else i.publish,
-                )
-                for i in phase_due
-            )
-            for phase_due in due
-        ]
-        advance = self._gauss_seidel if self.algorithm == "gauss-seidel" else self._jacobi
-        if pace is not None:  # wrapped once here: the loop below is the same either way
-            advance = pace(advance)
-        record = recorder.record
-        if recorder.text_names and recorder.text_sink is None:
-            self._on_log(
-                LogMessage(
-                    instances[0].name, FMI2_WARNING, MASTER_CATEGORY,
-                    f"String outputs not recorded here: {', '.join(recorder.text_names)}",
-                )
-            )  # fmt: skip
-
-        chunk = max(1, round(1.0 / h))  # report progress about once per simulated second
-        stop: StopInfo | None = None
-        steps_done = 0
-        interrupt = StopFlag()
-        started = wall_clock.perf_counter()
-
-        def result(stop: StopInfo | None, steps: int, wall_time: float) -> MasterResult:
-            profile_result = None
-            if profile:
-                profile_result = dict(timers)
-                profile_result["master"] = wall_time - sum(timers.values())
-            return MasterResult(
-                columns=collector.columns() if collector is not None else {},
-                stop=stop,
-                wall_time_s=wall_time,
-                simulated_time_s=steps * h,
-                steps=steps,
-                profile=profile_result,
-                log=self._log,
-                rows=recorder.handed,
-            )
-
-        def abort(kind: str, message: str) -> MasterResult:
-            """The run so far, for the watchdog: the recorder is locked for good."""
-            recorder.lock.acquire()
-            recorder._flush()
-            steps = round((calls.time - start_time) / h)
-            wall_time = wall_clock.perf_counter() - started - recorder.sink_seconds
-            for instance in instances:
-                instance.fmu.remove_files()
-            return result(StopInfo(kind, calls.time, message), steps, wall_time)
-
-        watchdog = Watchdog(calls, interrupt, self.call_timeout, abort, on_abort)
-        try:
-            for chunk_start in range(0, n_steps, chunk):
-                for k in range(chunk_start, min(chunk_start + chunk, n_steps)):
-                    t = start_time + k * h
-                    calls.time = t
-                    phase = k % cycle
-                    for publish in publishing[phase]:  # outputs of doStep(t - H, H) valid now
-                        publish(t)
-                    if recording[phase]:
-                        record(t)
-                    advance(stepping[phase], t)
-                    steps_done = k + 1
-                if interrupt.requested:
-                    raise KeyboardInterrupt
-                if progress is not None:
-                    progress(start_time + steps_done * h)
-            t_end = start_time + n_steps * h  # the last instant, on the interval or not
-            calls.time = t_end
-            for publish in publishing[n_steps % cycle]:
-                publish(t_end)
-            record(t_end)
-        except StopSimulation as stopped:
-            stop = stopped.info
-        except FmuTerminated as ended:
-            k = steps_done
-            steps_done = k + 1
-            stop = self._end_as_requested(
-                ended, start_time + k * h, due[k % cycle], stepping[k % cycle],
-                publishing[(k + 1) % cycle], record,
-            )  # fmt: skip
-        except FmuError as error:
-            detail = self._last_error_text(error.instance)
-            message = str(error) + (f": {detail}" if detail else "")
-            stop = StopInfo("fmu_error", error.time if error.time is not None else 0.0, message)
-        except KeyboardInterrupt:
-            t_stop = start_time + steps_done * h
-            message = f"{interrupt.describe()} at t = {t_stop:.3f} s"
-            stop = StopInfo(interrupt.reason, t_stop, message)
-        except OSError as error:  # the sink could not write (a full disk)
-            stop = StopInfo(
-                "output_error", calls.time, f"writing the results failed at t = "
-                f"{calls.time:.3f} s: {error}",
-            )  # fmt: skip
-        finally:
-            watchdog.stop()
-            interrupt.restore()
-        if stop is None or stop.kind != "output_error":
-            recorder.flush()
-        wall_time = wall_clock.perf_counter() - started - recorder.sink_seconds
-        return result(stop, steps_done, wall_time)
-
+    # -- the loop (Session) ----------------------------------------------------------------------
     def _end_as_requested(
         self, ended: FmuTerminated, t: float, due: list, entries: tuple, publishing: tuple, record
     ) -> StopInfo:
@@ -951,6 +850,303 @@ class Master:
         if message is None or message.category == MASTER_CATEGORY or not message.text.strip():
             return ""  # the master's own reports (unconnected inputs, loops) explain no error
         return message.text.strip().splitlines()[-1]
+
+
+class _Unwatched:
+    """The stop flag of a session outside :meth:`Session.watched`: none is installed,
+    Ctrl-C arrives as KeyboardInterrupt wherever the process is."""
+
+    requested = False
+    reason = STOP_REASONS[signal.SIGINT]
+
+    @staticmethod
+    def describe() -> str:
+        return describe_signal(signal.SIGINT)
+
+
+class Session:
+    """A run of a :class:`Master` advanced in pieces (:meth:`Master.session`).
+
+    :meth:`advance_to` runs the macro steps from the instant reached up to the next one
+    through :meth:`_steps`, the master's one loop (:meth:`Master.run` is a single piece):
+    the instants, the calls and their order do not depend on how a run is cut, so a run
+    advanced in pieces of 8 ms equals one advanced in a single piece to the last bit.
+    Between pieces the caller reads outputs and sets the master's ``external`` inputs
+    (:meth:`value`, :meth:`set_input`, :meth:`slot`).  After a piece the sampled instances
+    due at its end have published there (read again, unchanged, by the next piece).
+
+    Attributes
+    ----------
+    stop : StopInfo or None
+        Why the run ended before its stop time (then :meth:`advance_to` does nothing).
+    done : bool
+        The run ended: at its stop time or at ``stop``.
+    """
+
+    def __init__(self, master: Master, stop_time, start_time, progress, profile, sink, pace):
+        self.master = master
+        self.start_time, self.stop_time, self.step = start_time, stop_time, master.step
+        self.n_steps = time_grid(start_time, stop_time, master.step, master.output_interval).steps
+        self.progress, self.profile = progress, profile
+        self.instances: list[_Instance] = []
+        self.k = 0  # macro steps taken
+        self.stop: StopInfo | None = None
+        self.done = False
+        self._interrupt = _Unwatched()
+        self._loop_seconds = 0.0  # wall time inside the pieces
+        self._piece_began = wall_clock.perf_counter()
+        try:
+            for spec in master.specs:
+                fmu = master._open(spec)
+                every = 1 if spec.period is None else _multiple(spec.period, self.step, spec.name)
+                self.instances.append(_Instance(spec, fmu, every))
+            master._calls = CallRecord(start_time)
+            by_name = {instance.name: instance for instance in self.instances}
+            master._connect(by_name, master._calls)
+            master._handle_loops(self.instances)
+            master._report_unconnected(self.instances)
+            for instance, spec in zip(self.instances, master.specs, strict=True):
+                instance.fmu.set_start_values(spec.start_values)
+                instance.fmu.initialize(start_time, stop_time)
+            self._prepare(sink, pace)
+        except BaseException:
+            self.close()
+            raise
+
+    def _prepare(self, sink: RowSink | None, pace) -> None:
+        """The recorder and, per phase of the cycle of periods, what is due as callables."""
+        master, instances, start_time = self.master, self.instances, self.start_time
+        record_every, n_steps = master.record_every, self.n_steps
+        rows = n_steps // record_every + 1 + (n_steps % record_every != 0)  # and the end
+        self.collector = ColumnCollector() if sink is None else None
+        recorder = _Recorder(
+            instances, master.chunk_rows, master.limits, sink or self.collector, rows
+        )
+        self.recorder = recorder
+        self.calls = recorder.calls = master._calls
+        self.timers = {instance.name: 0.0 for instance in instances}
+        for instance in instances:
+            instance.read_all(start_time)  # the outputs after initialisation, valid at t0
+            if self.profile:
+                instance.time_calls(self.timers)
+        # What is due in each phase of the cycle of periods, as ready callables (the loop
+        # runs 1000 times per simulated second, where attribute lookups would add up):
+        # the sampled instances' publishing, whether to record, and per due instance in order
+        # (copy_inputs or None without inputs, set_and_step, publish or None if sampled).
+        self.cycle = math.lcm(record_every, *(instance.every for instance in instances))
+        self.due = [[i for i in instances if phase % i.every == 0] for phase in range(self.cycle)]
+        self.publishing = [
+            tuple(i.publish for i in phase_due if i.sampled) for phase_due in self.due
+        ]
+        self.recording = [phase % record_every == 0 for phase in range(self.cycle)]
+        self.stepping = [
+            tuple(
+                (
+                    i.copy_inputs if i.copy_plan or i.typed_plan else None,
+                    i.set_and_step,
+                    None if i.sampled else i.publish,
+                )
+                for i in phase_due
+            )
+            for phase_due in self.due
+        ]
+        advance = master._gauss_seidel if master.algorithm == "gauss-seidel" else master._jacobi
+        if pace is not None:  # wrapped once here: the loop is the same either way
+            advance = pace(advance)
+        self.advance = advance
+        self.chunk = max(1, round(1.0 / self.step))  # progress about once per simulated second
+        if recorder.text_names and recorder.text_sink is None:
+            master._on_log(
+                LogMessage(
+                    instances[0].name, FMI2_WARNING, MASTER_CATEGORY,
+                    f"String outputs not recorded here: {', '.join(recorder.text_names)}",
+                )
+            )  # fmt: skip
+        self.slots = {
+            f"{instance.name}.{name}": slot
+            for instance in instances
+            for name, slot in (*instance.output_slots.items(), *instance.input_slots.items())
+        }
+        self.external = set(master.external)
+
+    # -- between pieces ------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """The instant reached [s]."""
+        return self.start_time + self.k * self.step
+
+    def slot(self, name: str) -> tuple[ctypes.Array, int]:
+        """Where the loop keeps ``instance.variable``: ``(array, index)``.
+
+        An output's latest value read (a fast instance's after every step only if a
+        connection or the master's ``external`` reads it), or an input's value set at the
+        next step; resolved once, read or written between pieces without a lookup.
+        KeyError for a name the system does not connect.
+        """
+        if name not in self.slots:
+            raise KeyError(f"{name!r}: not a connected or external variable of this system")
+        return self.slots[name]
+
+    def value(self, name: str) -> float:
+        """The latest value of ``instance.variable`` (:meth:`slot`)."""
+        array, index = self.slot(name)
+        return array[index]
+
+    def set_input(self, name: str, value: float) -> None:
+        """Set one of the master's ``external`` inputs for the steps that follow."""
+        if name not in self.external:
+            raise KeyError(f"{name!r}: not an external input ({', '.join(sorted(self.external))})")
+        array, index = self.slots[name]
+        array[index] = value
+
+    def advance_to(self, t: float) -> StopInfo | None:
+        """Run the macro steps up to the instant ``t`` [s], a point of the grid between
+        the instant reached and the stop time; at the stop time the last row is recorded.
+
+        Returns
+        -------
+        StopInfo or None
+            Why the run ended early, at once or before (None: it goes on, or ended at its
+            stop time).
+        """
+        k_end = round((t - self.start_time) / self.step)
+        on_grid = abs(self.start_time + k_end * self.step - t) <= TOLERANCE * self.step
+        if not (on_grid and self.k <= k_end <= self.n_steps):
+            raise GridError(
+                f"advance_to({t!r}): not a point of the grid of the step {self.step!r} s from "
+                f"the instant reached, {self.time!r} s, to the stop time {self.stop_time!r} s"
+            )
+        if self.done:
+            return self.stop
+        self._piece_began = began = wall_clock.perf_counter()
+        try:
+            self._steps(k_end)
+            t_end = self.start_time + k_end * self.step  # the last instant, on the interval or not
+            self.calls.time = t_end
+            for publish in self.publishing[k_end % self.cycle]:
+                publish(t_end)
+            if k_end == self.n_steps:
+                self.done = True
+                self.recorder.record(t_end)
+        except StopSimulation as stopped:
+            self.stop = stopped.info
+        except FmuTerminated as ended:
+            k = self.k
+            self.k = k + 1
+            self.stop = self.master._end_as_requested(
+                ended, self.start_time + k * self.step, self.due[k % self.cycle],
+                self.stepping[k % self.cycle], self.publishing[(k + 1) % self.cycle],
+                self.recorder.record,
+            )  # fmt: skip
+        except FmuError as error:
+            detail = self.master._last_error_text(error.instance)
+            message = str(error) + (f": {detail}" if detail else "")
+            self.stop = StopInfo(
+                "fmu_error", error.time if error.time is not None else 0.0, message
+            )
+        except KeyboardInterrupt:
+            t_stop = self.time
+            message = f"{self._interrupt.describe()} at t = {t_stop:.3f} s"
+            self.stop = StopInfo(self._interrupt.reason, t_stop, message)
+        except OSError as error:  # the sink could not write (a full disk)
+            self.stop = StopInfo(
+                "output_error", self.calls.time, f"writing the results failed at t = "
+                f"{self.calls.time:.3f} s: {error}",
+            )  # fmt: skip
+        finally:
+            self._loop_seconds += wall_clock.perf_counter() - began
+        self.done = self.done or self.stop is not None
+        return self.stop
+
+    def _steps(self, k_end: int) -> None:
+        """Macro steps ``self.k`` to ``k_end - 1`` in the order of the module's algorithm;
+        the stop flag is checked and the progress reported every ``chunk`` steps."""
+        h, start_time, calls, cycle = self.step, self.start_time, self.calls, self.cycle
+        publishing, recording, stepping = self.publishing, self.recording, self.stepping
+        advance, record, chunk = self.advance, self.recorder.record, self.chunk
+        interrupt, progress = self._interrupt, self.progress
+        steps_done = self.k
+        try:
+            while steps_done < k_end:
+                for k in range(steps_done, min(steps_done - steps_done % chunk + chunk, k_end)):
+                    t = start_time + k * h
+                    calls.time = t
+                    phase = k % cycle
+                    for publish in publishing[phase]:  # outputs of doStep(t - H, H) valid now
+                        publish(t)
+                    if recording[phase]:
+                        record(t)
+                    advance(stepping[phase], t)
+                    steps_done = k + 1
+                if interrupt.requested:
+                    raise KeyboardInterrupt
+                if progress is not None:
+                    progress(start_time + steps_done * h)
+        finally:
+            self.k = steps_done
+
+    @contextmanager
+    def watched(self, on_abort: Callable[[MasterResult], int] | None = None) -> Iterator[None]:
+        """While the block runs: the stop signals as a flag the loop checks every chunk of
+        steps (:class:`pendulum3d.cosim.signals.StopFlag`) and the master's watchdog
+        (:class:`pendulum3d.cosim.watchdog.Watchdog`; ``on_abort`` as for :meth:`Master.run`).
+        """
+        interrupt = StopFlag()
+        watchdog = Watchdog(self.calls, interrupt, self.master.call_timeout, self._abort, on_abort)
+        self._interrupt = interrupt
+        try:
+            yield
+        finally:
+            watchdog.stop()
+            interrupt.restore()
+            self._interrupt = _Unwatched()
+
+    # -- the result ----------------------------------------------------------------------
+    def result(self) -> MasterResult:
+        """The run so far: the rows recorded (handed to the sink), the stop, the steps."""
+        if self.stop is None or self.stop.kind != "output_error":
+            self.recorder.flush()
+        wall_time = self._loop_seconds - self.recorder.sink_seconds
+        return self._result(self.stop, self.k, wall_time)
+
+    def _result(self, stop: StopInfo | None, steps: int, wall_time: float) -> MasterResult:
+        profile_result = None
+        if self.profile:
+            profile_result = dict(self.timers)
+            profile_result["master"] = wall_time - sum(self.timers.values())
+        return MasterResult(
+            columns=self.collector.columns() if self.collector is not None else {},
+            stop=stop,
+            wall_time_s=wall_time,
+            simulated_time_s=steps * self.step,
+            steps=steps,
+            profile=profile_result,
+            log=self.master._log,
+            rows=self.recorder.handed,
+        )
+
+    def _abort(self, kind: str, message: str) -> MasterResult:
+        """The run so far, for the watchdog: the recorder is locked for good."""
+        recorder, calls = self.recorder, self.calls
+        recorder.lock.acquire()
+        recorder._flush()
+        steps = round((calls.time - self.start_time) / self.step)
+        piece = wall_clock.perf_counter() - self._piece_began
+        wall_time = self._loop_seconds + piece - recorder.sink_seconds
+        for instance in self.instances:
+            instance.fmu.remove_files()
+        return self._result(StopInfo(kind, calls.time, message), steps, wall_time)
+
+    def close(self) -> None:
+        """Free every instance."""
+        for instance in self.instances:
+            instance.fmu.close()
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 class DeclaredFmu:

@@ -172,18 +172,7 @@ def run_scenario(
     labels = fmu_labels(specs)
 
     def master(log=None) -> Master:
-        return Master(
-            specs,
-            connections,
-            step=scenario.step,
-            algorithm=scenario.algorithm,
-            output_interval=scenario.output_interval,
-            limits=fall_limits(scenario.fall_limit) + remote_limits(scenario.components),
-            log=log,
-            algebraic_loops="delay" if scenario.system is None else scenario.system.algebraic_loops,
-            chunk_rows=chunk_rows,
-            call_timeout=scenario.call_timeout,
-        )
+        return loop_master(scenario, specs, connections, log, chunk_rows)
 
     callback = None if progress is None else (lambda t: progress(t, scenario.stop_time))
     if not write:
@@ -230,6 +219,33 @@ def run_scenario(
         staged.discard()
         raise
     return run
+
+
+def loop_master(
+    scenario: Scenario,
+    specs: list,
+    connections: list,
+    log: Callable | None = None,
+    chunk_rows: int = CHUNK_ROWS,
+    external: tuple[str, ...] = (),
+) -> Master:
+    """The master of a scenario's loop: its step, algorithm, recording interval, fall and
+    remote limits, loop policy and call timeout, over ``specs`` and ``connections``
+    (:func:`pendulum3d.cosim.system.assemble`); ``log`` and ``external`` as for
+    :class:`pendulum3d.cosim.master.Master`."""
+    return Master(
+        specs,
+        connections,
+        step=scenario.step,
+        algorithm=scenario.algorithm,
+        output_interval=scenario.output_interval,
+        limits=fall_limits(scenario.fall_limit) + remote_limits(scenario.components),
+        log=log,
+        algebraic_loops="delay" if scenario.system is None else scenario.system.algebraic_loops,
+        chunk_rows=chunk_rows,
+        call_timeout=scenario.call_timeout,
+        external=external,
+    )
 
 
 class RunOutput:
