@@ -19,6 +19,7 @@ mkdir -p "$stage/src/pendulum3d"
 for folder in plant camera controllers fmus cosim scenarios; do
     cp -r "$root/$folder" "$stage/src/pendulum3d/$folder"
 done
+cp "$root"/api/*.py "$stage/src/pendulum3d/"  # the package pendulum3d itself (pyproject.toml)
 cp -r "$root/tests" "$root/scenarios" "$root/pyproject.toml" "$stage/"
 find "$stage" -name __pycache__ -prune -exec rm -rf {} +
 # the staged configuration: the modules given (globs of staged paths) in place of the

@@ -18,6 +18,7 @@ from pendulum3d.fmus.catalogue import FMUS
 ROOT = Path(__file__).resolve().parents[1]
 #: Repository folder -> its import name.
 PACKAGES = {
+    "api": "pendulum3d",
     "plant": "pendulum3d.plant",
     "camera": "pendulum3d.camera",
     "controllers": "pendulum3d.controllers",
@@ -144,3 +145,12 @@ def test_no_import_cycles_between_the_package_modules():
     for name in sorted(graph):
         if name not in state:
             visit(name, [name])
+
+
+def test_nothing_below_the_python_api_imports_it():
+    """pendulum3d (api/: simulate, sweep, design, the Gymnasium environment) stands on the
+    master and the models; they never import it back."""
+    top = ("pendulum3d.simulation", "pendulum3d.gym")
+    for path in _files(*(folder for folder in PACKAGES if folder != "api")):
+        bad = sorted(n for n in _imports(path) if n == "pendulum3d" or n.startswith(top))
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"

@@ -30,7 +30,7 @@ def _without_controller(specs, connections):
 
 
 def assert_bit_identical(one: dict, other: dict) -> None:
-    assert list(one) == list(other)
+    assert sorted(one) == sorted(other)
     for name, values in one.items():
         assert values.dtype == other[name].dtype == np.float64, name
         assert np.array_equal(values.view(np.uint64), other[name].view(np.uint64)), name

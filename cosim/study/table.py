@@ -47,7 +47,13 @@ def cell(value: Any) -> Any:
 
 def csv_row(record: dict, header: list[str]) -> list:
     """The ``cases.csv`` row of a case's record (see :meth:`CaseTable.append`)."""
-    values = {
+    values = row_values(record)
+    return [cell(values.get(name)) for name in header]
+
+
+def row_values(record: dict) -> dict:
+    """A case's record as the values of its ``cases.csv`` row by column, not as text."""
+    return {
         **(record["metrics"] or {}),  # its wall_time_s (the loop's) gives way to the case's
         "case_id": record["case_id"],
         **record["values"],
@@ -56,7 +62,6 @@ def csv_row(record: dict, header: list[str]) -> list:
         "wall_time_s": record["wall_time_s"],
         "message": record["message"],
     }
-    return [cell(values.get(name)) for name in header]
 
 
 class CaseTable:
