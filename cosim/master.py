@@ -1104,8 +1104,10 @@ class Session:
     # -- the result ----------------------------------------------------------------------
     def result(self) -> MasterResult:
         """The run so far: the rows recorded (handed to the sink), the stop, the steps."""
+        began = wall_clock.perf_counter()
         if self.stop is None or self.stop.kind != "output_error":
             self.recorder.flush()
+        self._loop_seconds += wall_clock.perf_counter() - began  # its sink time is subtracted
         wall_time = self._loop_seconds - self.recorder.sink_seconds
         return self._result(self.stop, self.k, wall_time)
 
