@@ -19,6 +19,7 @@ import tempfile
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import fmpy
@@ -38,6 +39,16 @@ NANOSECONDS = 1_000_000_000
 _DO_STEP_ARGUMENTS = (ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
 _DO_STEP_HOLDING_GIL = ctypes.PYFUNCTYPE(*_DO_STEP_ARGUMENTS)
 _DO_STEP = ctypes.CFUNCTYPE(*_DO_STEP_ARGUMENTS)
+#: The package's own binary (cosim/csrc) makes function objects of its hot calls with the
+#: arguments fixed once: pendulum3d_bound_call(component, call, references, n, values,
+#: step, keep) for call 0 fmi2GetReal, 1 fmi2SetReal, 2 fmi2DoStep; ``keep`` (the
+#: arrays) lives as long as the function object.
+_BOUND_CALL = "pendulum3d_bound_call"
+_BOUND_CALL_ARGUMENTS = (
+    ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p,
+    ctypes.c_double, ctypes.py_object,
+)  # fmt: skip
+BOUND_GET_REAL, BOUND_SET_REAL, BOUND_DO_STEP = 0, 1, 2
 #: How pythonfmu names itself in a model description's generationTool.
 PYTHONFMU_TOOL = "PythonFMU"
 
@@ -394,7 +405,12 @@ class FmuInstance(_FmuCalls):
         self.get_real_function = self._function("fmi2GetReal")
         self.set_real_function = self._function("fmi2SetReal")
         prototype = _DO_STEP_HOLDING_GIL if self.holds_gil else _DO_STEP
-        self.do_step_function = prototype(("fmi2DoStep", library))
+        self.do_step_function = self._do_step_function = prototype(("fmi2DoStep", library))
+        self._bind = None  # the package's own binary binds its hot calls (cosim/csrc)
+        if self.holds_gil and hasattr(library, _BOUND_CALL):
+            self._bind = getattr(library, _BOUND_CALL)
+            self._bind.argtypes = _BOUND_CALL_ARGUMENTS
+            self._bind.restype = ctypes.py_object
 
     def on_log(self, status: int, category: bytes | None, message: bytes | None) -> None:
         """Hand one message of this instance to ``log``."""
@@ -420,39 +436,81 @@ class FmuInstance(_FmuCalls):
         Each call notes itself in ``calls`` (a :class:`pendulum3d.cosim.watchdog.CallRecord`)
         first, so that the watchdog can say where a run is stuck.
         """
-        get_name = _FMI2_ACCESS[fmi_type][0]
-        get, component, name = self._function(get_name), self.component_pointer, self.name
-        size = ctypes.c_size_t(len(references))
+        get_name, name = _FMI2_ACCESS[fmi_type][0], self.name
+        get = self.bound_call(BOUND_GET_REAL, references, values) if fmi_type == "Real" else None
+        if get is None:
+            get = partial(
+                self._function(get_name), self.component_pointer, references,
+                ctypes.c_size_t(len(references)), values,
+            )  # fmt: skip
         label = (name, get_name)
 
         def read(t):
             calls.call = label
-            status = get(component, references, size, values)
+            status = get()
             if status > FMI2_WARNING:
                 raise FmuError(name, get_name, status, t)
 
         return read
 
+    def bound_call(
+        self,
+        call: int,
+        references: ctypes.Array | None = None,
+        values: ctypes.Array | None = None,
+        step: float = 0.0,
+    ) -> Callable | None:
+        """A hot call with its arguments fixed once, made by the package's own binary
+        (``pendulum3d_bound_call`` in cosim/csrc); None for any other binary.
+
+        Parameters
+        ----------
+        call : int
+            :data:`BOUND_GET_REAL`, :data:`BOUND_SET_REAL` (``f() -> status``) or
+            :data:`BOUND_DO_STEP` (``f(t) -> status``, fmi2DoStep(t, step)).
+        references, values : ctypes arrays, optional
+            Value references and values (fmi2GetReal, fmi2SetReal), shape (n,); the
+            function keeps them alive.
+        step : float, optional
+            Communication step size [s] (fmi2DoStep).
+        """
+        if self._bind is None:
+            return None
+        n = 0 if references is None else len(references)
+        return self._bind(self.component, call, references, n, values, step, (references, values))
+
+    def _step_function(self, period: float):
+        """``step(t) -> status``: fmi2DoStep(t, period), bound once where the binary can."""
+        do_step, component = self.do_step_function, self.component_pointer
+        step = self.bound_call(BOUND_DO_STEP, step=period)
+        if step is not None and do_step is self._do_step_function:  # not replaced (tests)
+            return step
+        return lambda t: do_step(component, t, period, 1)
+
     def stepper(self, inputs: list[tuple[str, ctypes.Array, ctypes.Array]], period: float, calls):
         """``set_and_step(t)``: set ``inputs`` (type, references, values) and
         ``fmi2DoStep(t, period)``, each call noted in ``calls`` first (as :meth:`reader`)."""
-        component, name, do_step = self.component_pointer, self.name, self.do_step_function
+        component, name, do_step = self.component_pointer, self.name, self._step_function(period)
         step_label, step_error = (name, "fmi2DoStep"), self._step_error
         if len(inputs) <= 1 and all(fmi_type == "Real" for fmi_type, _, _ in inputs):
             # the loop of our FMUs: one fmi2SetReal and the step in one call
-            set_real, n_inputs = self.set_real_function, len(inputs[0][1]) if inputs else 0
-            in_references, in_values = inputs[0][1:] if inputs else (None, None)
-            size = ctypes.c_size_t(n_inputs)
+            n_inputs = len(inputs[0][1]) if inputs else 0
+            set_real = self.bound_call(BOUND_SET_REAL, *inputs[0][1:]) if n_inputs else None
+            if n_inputs and set_real is None:
+                set_real = partial(
+                    self.set_real_function, component, inputs[0][1], ctypes.c_size_t(n_inputs),
+                    inputs[0][2],
+                )  # fmt: skip
             set_label = (name, "fmi2SetReal")
 
             def set_and_step(t):
                 if n_inputs:
                     calls.call = set_label
-                    status = set_real(component, in_references, size, in_values)
+                    status = set_real()
                     if status > FMI2_WARNING:
                         raise FmuError(name, "fmi2SetReal", status, t)
                 calls.call = step_label
-                status = do_step(component, t, period, 1)
+                status = do_step(t)
                 if status > FMI2_WARNING:
                     raise step_error(status, t)
 
@@ -470,7 +528,7 @@ class FmuInstance(_FmuCalls):
                 if status > FMI2_WARNING:
                     raise FmuError(name, call, status, t)
             calls.call = step_label
-            status = do_step(component, t, period, 1)
+            status = do_step(t)
             if status > FMI2_WARNING:
                 raise step_error(status, t)
 

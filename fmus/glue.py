@@ -199,9 +199,10 @@ def _on_grid(do_step):
     """Wrap a slave's ``do_step`` so that it sees the communication point and step size on
     the nanosecond grid (:func:`on_nanosecond_grid`); exceptions pass through.
 
-    The package's own FMU binary (``cosim/csrc``) steps the slave with this, as
-    ``fmi2_do_step``: it reports an exception as fmi2Error (FMI 2.0, 2.1.3) and refuses the
-    later steps itself.
+    For pythonfmu's binary (inside :func:`_guarded`).  The package's own FMU binary
+    (``cosim/csrc``) rounds the two times itself, to the same doubles, and calls the
+    shell's ``do_step`` as ``fmi2_do_step_on_grid``: it reports an exception as fmi2Error
+    (FMI 2.0, 2.1.3) and refuses the later steps itself.
     """
 
     def do_step_on_grid(self, current_time: float, step_size: float) -> bool:
@@ -268,8 +269,8 @@ class ModelSlave(Fmi2Slave):
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if "do_step" in cls.__dict__:
-            cls.fmi2_do_step = _on_grid(cls.__dict__["do_step"])
-            cls.do_step = _guarded(cls.fmi2_do_step)
+            cls.fmi2_do_step_on_grid = cls.__dict__["do_step"]
+            cls.do_step = _guarded(_on_grid(cls.fmi2_do_step_on_grid))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -388,6 +389,22 @@ class ModelSlave(Fmi2Slave):
         except KeyError:
             write = self._compile_accessor(key, self._writers, "write")
         write(self, values)
+
+    def fmi2_real_accessor(self, vrs: tuple[int, ...], write: bool) -> Callable | None:
+        """The compiled function that :meth:`get_real` (``read(self) -> list``) or
+        :meth:`set_real` (``write(self, values)``, ``write`` true) calls for ``vrs``.
+
+        The package's FMU binary (``cosim/csrc``) asks for it once per array of value
+        references and then calls it itself, without the two method calls; None where a
+        subclass reads or writes otherwise (the binary then calls its methods).
+        """
+        if write:
+            if type(self).set_real is not ModelSlave.set_real:
+                return None
+            return self._writers.get(vrs) or self._compile_accessor(vrs, self._writers, "write")
+        if type(self).get_real is not ModelSlave.get_real:
+            return None
+        return self._readers.get(vrs) or self._compile_accessor(vrs, self._readers, "read")
 
     def _compile_accessor(self, key: tuple[int, ...], cache: dict, kind: str):
         """The function reading (``read(self) -> list``) or writing the Reals of ``key``.

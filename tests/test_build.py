@@ -79,7 +79,7 @@ def test_without_a_c_compiler_the_fmu_carries_pythonfmus_binary(tmp_path, monkey
     assert len(warnings) == 1 and warnings[0].startswith("warning: no C compiler: ")
     theirs = _linux_binary(fallback)
     assert b"PySlaveInstance" in theirs and b"PySlaveInstance" not in ours  # pythonfmu's C++
-    assert b"fmi2_do_step" in ours
+    assert b"fmi2_do_step_on_grid" in ours
     with zipfile.ZipFile(fallback) as archive:
         assert archive.read("binaries/win64/RampSource.dll")  # Windows: pythonfmu's, both ways
 

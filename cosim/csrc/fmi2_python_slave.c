@@ -26,16 +26,26 @@
  * - the hot calls cost less: the slave's methods are looked up once per instance, the
  *   value references of each distinct array become one Python tuple kept by the instance,
  *   the values of fmi2SetReal go into a list reused while nobody else holds it, and the
- *   log queue is read only when it holds a message.
+ *   log queue is read only when it holds a message; a Python host may call the hot
+ *   functions through function objects with their arguments fixed once
+ *   (pendulum3d_bound_call) instead of ctypes.
  *
- * A slave whose class has `fmi2_do_step` is stepped with it instead of `do_step`: the glue
- * of this package (fmus/glue.py) gives that name to its do_step without the exception
- * guard it needs under pythonfmu's binary.
+ * Two optional attributes of the slave, which the glue of this package (fmus/glue.py)
+ * provides, save a Python call each:
+ *
+ * - `fmi2_do_step_on_grid`: its do_step without the exception guard it needs under
+ *   pythonfmu's binary, stepped with the communication point and step size rounded to
+ *   whole nanoseconds here, as the glue's wrapper would round them;
+ * - `fmi2_real_accessor(references, write)`: the function reading (`read(slave)`, a list)
+ *   or writing (`write(slave, values)`) the Reals of one tuple of value references,
+ *   asked for once per array and then called instead of get_real/set_real (None: call
+ *   those).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
 #include <dlfcn.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -81,12 +91,15 @@ typedef struct {
 /* -- per instance ---------------------------------------------------------------------- */
 
 /* One distinct array of value references, as a Python tuple, with the list its values
- * are handed over in (fmi2Set*). */
+ * are handed over in (fmi2Set*) and, for a slave of the package's glue, its functions
+ * reading and writing these Reals (NULL until first used; None: call the slave's
+ * get_real/set_real). */
 typedef struct {
     size_t n;
     fmi2ValueReference *references;
     PyObject *tuple;
     PyObject *values;
+    PyObject *reader, *writer;
 } Key;
 
 #define KEYS 16
@@ -102,7 +115,9 @@ typedef struct {
     PyObject *do_step, *get_real, *set_real, *get_integer, *set_integer, *get_boolean,
         *set_boolean, *get_string, *set_string, *setup_experiment, *enter_initialization_mode,
         *exit_initialization_mode, *terminate;
-    PyObject *log_queue; /* the slave's list of LogMsg */
+    PyObject *real_accessor; /* the glue's fmi2_real_accessor, or NULL */
+    int on_grid;             /* do_step takes its times on the nanosecond grid */
+    PyObject *log_queue;     /* the slave's list of LogMsg */
     PyObject *strings;   /* what the last fmi2GetString returned (its texts stay valid) */
     Key keys[KEYS];
     int n_keys, next_evicted;
@@ -484,6 +499,8 @@ static Key *key_of(Instance *c, const fmi2ValueReference vr[], size_t n)
         free(key->references);
         Py_CLEAR(key->tuple);
         Py_CLEAR(key->values);
+        Py_CLEAR(key->reader);
+        Py_CLEAR(key->writer);
     }
     key->n = 0;
     key->references = malloc((n ? n : 1) * sizeof *vr);
@@ -539,6 +556,36 @@ static const char *GET_NAMES[] = {"fmi2GetReal", "fmi2GetInteger", "fmi2GetBoole
 static const char *SET_NAMES[] = {"fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean",
                                   "fmi2SetString"};
 
+/* The glue's function reading (`write` 0) or writing the Reals of `key`, asked for once
+ * (borrowed; None: the slave's get_real/set_real do it), or NULL with an exception. */
+static PyObject *accessor(Instance *c, Key *key, int write)
+{
+    PyObject **slot = write ? &key->writer : &key->reader;
+    if (*slot == NULL) {
+        PyObject *slots[] = {NULL, key->tuple, write ? Py_True : Py_False};
+        *slot = PyObject_Vectorcall(c->real_accessor, slots + 1,
+                                    2 | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL);
+    }
+    return *slot;
+}
+
+/* What the slave returns for `key` (get_real(references), or the glue's reader of them):
+ * a new reference, or NULL with the exception logged. */
+static PyObject *get_result(Instance *c, Kind kind, PyObject *method, Key *key)
+{
+    PyObject *read = kind == REAL && c->real_accessor ? accessor(c, key, 0) : Py_None;
+    if (read == NULL) {
+        report_exception(c, GET_NAMES[kind]);
+        return NULL;
+    }
+    if (read == Py_None) {
+        PyObject *slots[] = {NULL, key->tuple};
+        return call(c, method, GET_NAMES[kind], slots, 1);
+    }
+    PyObject *slots[] = {NULL, c->slave};
+    return call(c, read, GET_NAMES[kind], slots, 1);
+}
+
 static fmi2Status get_values(Instance *c, Kind kind, PyObject *method,
                              const fmi2ValueReference vr[], size_t n, void *out)
 {
@@ -549,8 +596,7 @@ static fmi2Status get_values(Instance *c, Kind kind, PyObject *method,
     if (key == NULL) {
         return report_exception(c, GET_NAMES[kind]);
     }
-    PyObject *slots[] = {NULL, key->tuple};
-    PyObject *result = call(c, method, GET_NAMES[kind], slots, 1);
+    PyObject *result = get_result(c, kind, method, key);
     if (result == NULL) {
         return fmi2Error;
     }
@@ -569,7 +615,8 @@ static fmi2Status get_values(Instance *c, Kind kind, PyObject *method,
     for (size_t i = 0; i < n; i++) {
         switch (kind) {
         case REAL:
-            ((fmi2Real *)out)[i] = PyFloat_AsDouble(items[i]);
+            ((fmi2Real *)out)[i] = PyFloat_CheckExact(items[i]) ? PyFloat_AS_DOUBLE(items[i])
+                                                                : PyFloat_AsDouble(items[i]);
             break;
         case INTEGER:
             ((fmi2Integer *)out)[i] = (fmi2Integer)PyLong_AsLong(items[i]);
@@ -632,8 +679,16 @@ static fmi2Status set_values(Instance *c, Kind kind, PyObject *method,
         }
         put_value(values, i, value);
     }
-    PyObject *slots[] = {NULL, key->tuple, values};
-    return call_status(c, method, SET_NAMES[kind], slots, 2);
+    PyObject *write = kind == REAL && c->real_accessor ? accessor(c, key, 1) : Py_None;
+    if (write == NULL) {
+        return report_exception(c, SET_NAMES[kind]);
+    }
+    if (write == Py_None) {
+        PyObject *slots[] = {NULL, key->tuple, values};
+        return call_status(c, method, SET_NAMES[kind], slots, 2);
+    }
+    PyObject *slots[] = {NULL, c->slave, values};
+    return call_status(c, write, SET_NAMES[kind], slots, 2);
 }
 
 /* -- instances -------------------------------------------------------------------------- */
@@ -644,7 +699,8 @@ static void release_slave(Instance *c)
                             &c->set_integer, &c->get_boolean, &c->set_boolean, &c->get_string,
                             &c->set_string, &c->setup_experiment,
                             &c->enter_initialization_mode, &c->exit_initialization_mode,
-                            &c->terminate, &c->log_queue, &c->strings, &c->slave};
+                            &c->terminate, &c->real_accessor, &c->log_queue, &c->strings,
+                            &c->slave};
     for (size_t i = 0; i < sizeof methods / sizeof *methods; i++) {
         Py_CLEAR(*methods[i]);
     }
@@ -652,6 +708,8 @@ static void release_slave(Instance *c)
         free(c->keys[i].references);
         Py_CLEAR(c->keys[i].tuple);
         Py_CLEAR(c->keys[i].values);
+        Py_CLEAR(c->keys[i].reader);
+        Py_CLEAR(c->keys[i].writer);
     }
     c->n_keys = c->next_evicted = 0;
 }
@@ -717,9 +775,13 @@ static int make_slave(Instance *c)
                    {&c->exit_initialization_mode, "exit_initialization_mode"},
                    {&c->terminate, "terminate"},
                    {&c->log_queue, "log_queue"}};
-    int raising = PyObject_HasAttrString(c->slave, "fmi2_do_step");
-    c->do_step = PyObject_GetAttrString(c->slave, raising ? "fmi2_do_step" : "do_step");
+    c->on_grid = PyObject_HasAttrString(c->slave, "fmi2_do_step_on_grid");
+    c->do_step = PyObject_GetAttrString(c->slave, c->on_grid ? "fmi2_do_step_on_grid" : "do_step");
     int ok = c->do_step != NULL;
+    if (ok && PyObject_HasAttrString(c->slave, "fmi2_real_accessor")) {
+        c->real_accessor = PyObject_GetAttrString(c->slave, "fmi2_real_accessor");
+        ok = c->real_accessor != NULL;
+    }
     for (size_t i = 0; ok && i < sizeof methods / sizeof *methods; i++) {
         *methods[i].slot = PyObject_GetAttrString(c->slave, methods[i].name);
         ok = *methods[i].slot != NULL;
@@ -936,13 +998,29 @@ EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], 
     LEAVE(set_values(c, STRING, ((Instance *)c)->set_string, vr, n, value));
 }
 
-EXPORT fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoint,
-                             fmi2Real communicationStepSize,
-                             fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+/* `time` [s] on the grid of whole nanoseconds as the glue rounds it (on_nanosecond_grid in
+ * fmus/glue.py: int(time * 1e9 + 0.5) * 1e-9), to the same double: the product is stored
+ * before the sum (no fused multiply-add), the sum truncated towards zero as int() does
+ * (doubles from 2^52 on are whole numbers already).  NULL with Python's exception for
+ * infinity and NaN, as int() raises. */
+static PyObject *on_nanosecond_grid(double time)
 {
-    (void)noSetFMUStatePriorToCurrentPoint;
-    Instance *c = component;
-    ENTER(c);
+    volatile double nanoseconds = time * 1e9;
+    double shifted = nanoseconds + 0.5;
+    if (!isfinite(shifted)) {
+        PyErr_SetString(isnan(shifted) ? PyExc_ValueError : PyExc_OverflowError,
+                        isnan(shifted) ? "cannot convert float NaN to integer"
+                                       : "cannot convert float infinity to integer");
+        return NULL;
+    }
+    double whole = fabs(shifted) < 4503599627370496.0 ? (double)(long long)shifted : shifted;
+    return PyFloat_FromDouble(whole * 1e-9);
+}
+
+/* fmi2DoStep with the GIL held. */
+static fmi2Status do_step(Instance *c, fmi2Real currentCommunicationPoint,
+                          fmi2Real communicationStepSize)
+{
     if (c->failure[0] != '\0' || c->terminated) {
         if (c->terminated) {
             log_format(c, fmi2Error,
@@ -952,10 +1030,16 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicat
             log_format(c, fmi2Error, "doStep at t = %.6g s refused: %s", currentCommunicationPoint,
                        c->failure);
         }
-        LEAVE(fmi2Error);
+        return fmi2Error;
     }
-    PyObject *slots[] = {NULL, PyFloat_FromDouble(currentCommunicationPoint),
-                         PyFloat_FromDouble(communicationStepSize)};
+    PyObject *slots[] = {NULL, NULL, NULL};
+    if (c->on_grid) {
+        slots[1] = on_nanosecond_grid(currentCommunicationPoint);
+        slots[2] = slots[1] ? on_nanosecond_grid(communicationStepSize) : NULL;
+    } else {
+        slots[1] = PyFloat_FromDouble(currentCommunicationPoint);
+        slots[2] = PyFloat_FromDouble(communicationStepSize);
+    }
     PyObject *result = NULL;
     if (slots[1] && slots[2]) {
         result = PyObject_Vectorcall(c->do_step, slots + 1, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET,
@@ -983,7 +1067,116 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicat
             c->last_successful_time = currentCommunicationPoint + communicationStepSize;
         }
     }
-    LEAVE(status);
+    return status;
+}
+
+EXPORT fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoint,
+                             fmi2Real communicationStepSize,
+                             fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    (void)noSetFMUStatePriorToCurrentPoint;
+    Instance *c = component;
+    ENTER(c);
+    LEAVE(do_step(c, currentCommunicationPoint, communicationStepSize));
+}
+
+/* -- calls bound once, for a Python host -------------------------------------------------
+ *
+ * A Python master calls the three hot functions (fmi2GetReal, fmi2SetReal, fmi2DoStep)
+ * with the same arrays at every step.  Through ctypes each call converts its four or five
+ * arguments and builds a libffi call; a function object of the interpreter with the
+ * arguments fixed once costs a fraction of that.  pendulum3d_bound_call makes one; it
+ * runs the same function as the exported one, with the GIL its Python caller holds, and
+ * returns the fmi2Status as an int.  Not part of FMI: a host that does not know the name
+ * calls the exported functions as usual. */
+
+#define BOUND_NAME "pendulum3d.fmi2_bound_call"
+
+/* One hot call with its arguments fixed once. */
+typedef struct {
+    Instance *c;
+    const fmi2ValueReference *references;
+    size_t n;
+    fmi2Real *values;
+    fmi2Real step;
+    PyObject *keep; /* what owns `references` and `values` */
+} Bound;
+
+static void free_bound(PyObject *capsule)
+{
+    Bound *b = PyCapsule_GetPointer(capsule, BOUND_NAME);
+    if (b != NULL) {
+        Py_XDECREF(b->keep);
+        free(b);
+    }
+}
+
+static PyObject *bound_get_real(PyObject *self, PyObject *unused)
+{
+    (void)unused;
+    Bound *b = PyCapsule_GetPointer(self, BOUND_NAME);
+    if (b == NULL) {
+        return NULL;
+    }
+    return PyLong_FromLong(get_values(b->c, REAL, b->c->get_real, b->references, b->n, b->values));
+}
+
+static PyObject *bound_set_real(PyObject *self, PyObject *unused)
+{
+    (void)unused;
+    Bound *b = PyCapsule_GetPointer(self, BOUND_NAME);
+    if (b == NULL) {
+        return NULL;
+    }
+    return PyLong_FromLong(set_values(b->c, REAL, b->c->set_real, b->references, b->n, b->values));
+}
+
+static PyObject *bound_do_step(PyObject *self, PyObject *time)
+{
+    Bound *b = PyCapsule_GetPointer(self, BOUND_NAME);
+    double t = PyFloat_AsDouble(time);
+    if (b == NULL || (t == -1.0 && PyErr_Occurred())) {
+        return NULL;
+    }
+    return PyLong_FromLong(do_step(b->c, t, b->step));
+}
+
+static PyMethodDef BOUND_METHODS[] = {
+    {"fmi2GetReal", bound_get_real, METH_NOARGS,
+     "fmi2GetReal(component, references, n, values) -> fmi2Status"},
+    {"fmi2SetReal", bound_set_real, METH_NOARGS,
+     "fmi2SetReal(component, references, n, values) -> fmi2Status"},
+    {"fmi2DoStep", bound_do_step, METH_O, "fmi2DoStep(component, t, step, fmi2True) -> fmi2Status"},
+};
+
+/* The Python function object `call` (0 fmi2GetReal, 1 fmi2SetReal, 2 fmi2DoStep) of
+ * `component` with the arrays `references`, `values` of `n` elements (fmi2GetReal,
+ * fmi2SetReal) or the step size `step` (fmi2DoStep, called with the communication point);
+ * it keeps `keep` (the owner of the arrays) alive.  The caller keeps the instance.  With
+ * the GIL. */
+EXPORT PyObject *pendulum3d_bound_call(fmi2Component component, int call,
+                                       const fmi2ValueReference references[], size_t n,
+                                       fmi2Real values[], fmi2Real step, PyObject *keep)
+{
+    if (component == NULL || call < 0 ||
+        call >= (int)(sizeof BOUND_METHODS / sizeof *BOUND_METHODS)) {
+        PyErr_SetString(PyExc_ValueError, "pendulum3d_bound_call: no such instance or call");
+        return NULL;
+    }
+    Bound *b = malloc(sizeof *b);
+    if (b == NULL) {
+        return PyErr_NoMemory();
+    }
+    *b = (Bound){component, references, n, values, step, Py_NewRef(keep)};
+    PyObject *capsule = PyCapsule_New(b, BOUND_NAME, free_bound);
+    if (capsule == NULL) {
+        Py_DECREF(b->keep);
+        free(b);
+        return NULL;
+    }
+    PyObject *function = PyCFunction_NewEx(&BOUND_METHODS[call], capsule, NULL);
+    Py_DECREF(capsule);
+    return function;
 }
 
 EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
