@@ -2,28 +2,28 @@
 
 On a machine shared with other jobs wall times do not resolve a fraction of a microsecond;
 the CPU time of the calling thread (``time.thread_time``) is hardly inflated by preemption.
-Prints one JSON line: µs per hot FMI call as the master makes them (the plant's
-fmi2GetReal of 2 and 11 values, fmi2SetReal of 2, fmi2DoStep of a slave that does
-nothing), and µs per 1 ms step of circle_ramp (robust tracker) under our master (a) and in
-the direct-call loop (c), each the difference of a 25 s and a 5 s run so that the set-up
-cancels, the minimum of ``--rounds``.  To compare two binaries, run it alternately in two
+Prints one JSON line: µs per hot FMI call (the plant's fmi2GetReal of 2 and 11 values,
+fmi2SetReal of 2, fmi2DoStep of a slave that does nothing) through ctypes with ready
+arguments and, with the package's own binary, through the function objects with their
+arguments fixed once that the master calls (``bound_``), and µs per 1 ms step of
+circle_ramp (robust tracker) under our master (a) and in the direct-call loop (c), each
+the difference of a 25 s and a 5 s run so that the set-up cancels, the minimum of
+``--rounds``.  To compare two binaries, run it alternately in two
 checkouts (docs/performance.md).
 """
 
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import tempfile
 import time
-from functools import partial
 from pathlib import Path
 
-from pendulum3d.cosim.bench import CONTROLLER, SCENARIO, build_empty_slave
+from pendulum3d.cosim.bench import CONTROLLER, SCENARIO, build_empty_slave, hot_call
 from pendulum3d.cosim.build import build_fmu
 from pendulum3d.cosim.direct import run_direct
-from pendulum3d.cosim.fmi import FmuInstance, real_array, reference_array
+from pendulum3d.cosim.fmi import BOUND_DO_STEP, BOUND_GET_REAL, BOUND_SET_REAL, FmuInstance
 from pendulum3d.cosim.run import run_scenario
 from pendulum3d.cosim.scenario import load_scenario
 
@@ -42,7 +42,9 @@ def _per_call_us(call) -> float:
 
 
 def call_costs(plant_fmu: Path, empty_fmu: Path) -> dict[str, float]:
-    """CPU µs per call of the plant's getReal/setReal and the empty slave's doStep."""
+    """CPU µs per call of the plant's getReal/setReal and the empty slave's doStep: through
+    ctypes with ready arguments, and (``bound_`` keys, with the package's own binary) the
+    function objects with their arguments fixed once that the master calls."""
     result = {}
     plant, empty = FmuInstance(plant_fmu, "plant"), FmuInstance(empty_fmu, "empty")
     try:
@@ -50,18 +52,16 @@ def call_costs(plant_fmu: Path, empty_fmu: Path) -> dict[str, float]:
         empty.initialize(0.0, 1e9)
         variables = plant.model_description.modelVariables
         outputs = [v.name for v in variables if v.causality == "output"]
-        for label, names, function in (
-            ("getReal_2", outputs[:2], plant.get_real_function),
-            ("getReal_11", outputs, plant.get_real_function),
-            ("setReal_2", ["V_x", "V_y"], plant.set_real_function),
-        ):
-            references = reference_array([plant.value_reference(n) for n in names])
-            size, values = ctypes.c_size_t(len(names)), real_array(len(names))
-            result[label] = _per_call_us(
-                partial(function, plant.component_pointer, references, size, values)
-            )
-        step = partial(empty.do_step_function, empty.component_pointer, 0.0, 0.001, 1)
-        result["doStep_empty"] = _per_call_us(step)
+        calls = (
+            ("getReal_2", plant, BOUND_GET_REAL, outputs[:2], 0.0),
+            ("getReal_11", plant, BOUND_GET_REAL, outputs[:11], 0.0),
+            ("setReal_2", plant, BOUND_SET_REAL, ["V_x", "V_y"], 0.0),
+            ("doStep_empty", empty, BOUND_DO_STEP, [], 0.001),
+        )
+        for label, fmu, call, names, step in calls:
+            result[label] = _per_call_us(hot_call(fmu, call, names, step, bound=False))
+            if fmu.bound_call(BOUND_DO_STEP) is not None:  # the package's own binary
+                result[f"bound_{label}"] = _per_call_us(hot_call(fmu, call, names, step))
     finally:
         plant.close()
         empty.close()

@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
@@ -256,39 +257,53 @@ def build_empty_slave(folder: Path) -> Path:
     return build_source(FmuSource("EmptySlave", str(shell), ()), folder, force=False)[0]
 
 
+def hot_call(
+    fmu, call: int, names: tuple[str, ...] | list[str] = (), step: float = 0.0, bound: bool = True
+) -> Callable[[], int]:
+    """``f() -> status``: one fmi2GetReal/fmi2SetReal of ``names`` or fmi2DoStep(0, ``step``)
+    (``call``: :data:`pendulum3d.cosim.fmi.BOUND_GET_REAL`, ...) of ``fmu`` as the master
+    makes it: through the binary's function object with its arguments fixed once (the
+    package's own binary, ``bound``), else through ctypes with ready arguments."""
+    from pendulum3d.cosim.fmi import BOUND_DO_STEP, BOUND_GET_REAL, real_array, reference_array
+
+    if call == BOUND_DO_STEP:
+        function = fmu.bound_call(call, step=step) if bound else None
+        if function is None:
+            return partial(fmu.do_step_function, fmu.component_pointer, 0.0, step, 1)
+        return partial(function, 0.0)
+    references = reference_array([fmu.value_reference(n) for n in names])
+    values = real_array(len(names))
+    function = fmu.bound_call(call, references, values) if bound else None
+    if function is None:
+        raw = fmu.get_real_function if call == BOUND_GET_REAL else fmu.set_real_function
+        size = ctypes.c_size_t(len(names))
+        return partial(raw, fmu.component_pointer, references, size, values)
+    return function
+
+
 def measure_fmi_calls(plant_fmu: Path, empty_fmu: Path, calls: int = 20000) -> dict:
     """µs per raw ``fmi2GetReal``/``fmi2SetReal`` of the plant and ``fmi2DoStep`` of the
-    plant and of an empty slave, as the master calls them (ready ctypes arguments)."""
-    from pendulum3d.cosim.fmi import FmuInstance, real_array, reference_array
+    plant and of an empty slave, as the master makes them (:func:`hot_call`)."""
+    from pendulum3d.cosim.fmi import BOUND_DO_STEP, BOUND_GET_REAL, BOUND_SET_REAL, FmuInstance
 
     result = {}
     fmu = FmuInstance(plant_fmu, "plant")
     try:
         fmu.initialize(0.0, 1e9)
         outputs = [v.name for v in fmu.model_description.modelVariables if v.causality == "output"]
-        component = fmu.component_pointer  # the hot-path calls take ready ctypes arguments
-        for label, names, function in (
-            ("getReal_2", outputs[:2], fmu.get_real_function),
-            ("getReal_11", outputs, fmu.get_real_function),
-            ("setReal_2", ["V_x", "V_y"], fmu.set_real_function),
+        for label, names, call in (
+            ("getReal_2", outputs[:2], BOUND_GET_REAL),
+            ("getReal_11", outputs[:11], BOUND_GET_REAL),
+            ("setReal_2", ["V_x", "V_y"], BOUND_SET_REAL),
         ):
-            call = partial(
-                function,
-                component,
-                reference_array([fmu.value_reference(n) for n in names]),
-                ctypes.c_size_t(len(names)),
-                real_array(len(names)),
-            )
-            result[label] = _per_call(call, calls)
-        do_step = fmu.do_step_function
-        result["doStep_plant"] = _per_call(partial(do_step, component, 0.0, 0.001, 1), calls)
+            result[label] = _per_call(hot_call(fmu, call, names), calls)
+        result["doStep_plant"] = _per_call(hot_call(fmu, BOUND_DO_STEP, step=0.001), calls)
     finally:
         fmu.close()
     empty = FmuInstance(empty_fmu, "empty")
     try:
         empty.initialize(0.0, 1e9)
-        step = partial(empty.do_step_function, empty.component_pointer, 0.0, 0.001, 1)
-        result["doStep_empty"] = _per_call(step, calls)
+        result["doStep_empty"] = _per_call(hot_call(empty, BOUND_DO_STEP, step=0.001), calls)
     finally:
         empty.close()
     return result
