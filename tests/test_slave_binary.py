@@ -18,9 +18,12 @@ import zipfile
 
 import pytest
 
-from pendulum3d.cosim.fmi import FmuInstance, real_array, reference_array
+from pendulum3d.cosim.build import build_source
+from pendulum3d.cosim.fmi import BOUND_DO_STEP, FmuInstance, real_array, reference_array
+from pendulum3d.fmus.catalogue import FmuSource
+from pendulum3d.fmus.glue import on_nanosecond_grid
 
-from .conftest import SCENARIOS
+from .conftest import SCENARIOS, TESTS
 
 FMI2_OK, FMI2_DISCARD, FMI2_ERROR = 0, 2, 3
 FMI2_TERMINATED = 3  # fmi2StatusKind
@@ -120,6 +123,41 @@ def test_a_setter_that_raises_is_an_error_and_the_instance_steps_no_more(hold):
     assert "value reference 999" in messages[-1].text
     assert _step(instance, 0) == FMI2_ERROR
     assert messages[-1].text == "doStep at t = 0 s refused: fmi2SetReal failed"
+
+
+@pytest.fixture(scope="module")
+def step_times(tmp_path_factory):
+    """tests/fmus/step_times_fmu.py built and initialised: it outputs the times it saw."""
+    source = FmuSource("StepTimes", str(TESTS / "fmus" / "step_times_fmu.py"), ())
+    fmu = build_source(source, tmp_path_factory.mktemp("step-times"), force=True)[0]
+    instance = FmuInstance(fmu, "times")
+    instance.initialize(0.0, 1e9)
+    yield instance
+    instance.close()
+
+
+@pytest.mark.parametrize(
+    ("t", "h"),
+    [
+        (0.1 + 0.2, 0.001),  # 0.30000000000000004
+        (1234.567890123456, 0.0010000000004999),
+        (3e-10, 7e-10),  # below a nanosecond: 0 and 1 ns
+        (-0.0015, 0.001),  # int() truncates towards zero
+        (1e8 + 0.1, 0.001),  # 1e17 ns: beyond 2^52, whole already
+        (119.999, 0.008),
+    ],
+)
+def test_the_binary_rounds_the_step_times_to_the_glues_nanosecond_grid(step_times, t, h):
+    """fmi2DoStep hands the shell's do_step the communication point and step size rounded
+    to whole nanoseconds in C, to the very doubles of the glue's on_nanosecond_grid, both
+    through the exported function and through the bound call the master makes."""
+    instance = step_times
+    expected = [on_nanosecond_grid(t), on_nanosecond_grid(h)]
+    assert instance.do_step_function(instance.component_pointer, t, h, 1) == FMI2_OK
+    assert instance.get_reals(["seen_time", "seen_step"]) == expected
+    instance.do_step_function(instance.component_pointer, 0.0, 0.001, 1)  # other values
+    assert instance.bound_call(BOUND_DO_STEP, step=h)(t) == FMI2_OK
+    assert instance.get_reals(["seen_time", "seen_step"]) == expected
 
 
 def test_values_set_and_read_through_the_kept_tuples_and_lists(hold):
