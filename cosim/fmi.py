@@ -482,9 +482,10 @@ class FmuInstance(_FmuCalls):
     def _step_function(self, period: float):
         """``step(t) -> status``: fmi2DoStep(t, period), bound once where the binary can."""
         do_step, component = self.do_step_function, self.component_pointer
-        step = self.bound_call(BOUND_DO_STEP, step=period)
-        if step is not None and do_step is self._do_step_function:  # not replaced (tests)
-            return step
+        if do_step is self._do_step_function:  # not replaced (the fault tests replace it)
+            step = self.bound_call(BOUND_DO_STEP, step=period)
+            if step is not None:
+                return step
         return lambda t: do_step(component, t, period, 1)
 
     def stepper(self, inputs: list[tuple[str, ctypes.Array, ctypes.Array]], period: float, calls):

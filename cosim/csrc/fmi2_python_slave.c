@@ -1143,17 +1143,18 @@ static PyObject *bound_do_step(PyObject *self, PyObject *time)
 
 static PyMethodDef BOUND_METHODS[] = {
     {"fmi2GetReal", bound_get_real, METH_NOARGS,
-     "fmi2GetReal(component, references, n, values) -> fmi2Status"},
+     "f() -> status: fmi2GetReal of the fixed value references into the fixed values"},
     {"fmi2SetReal", bound_set_real, METH_NOARGS,
-     "fmi2SetReal(component, references, n, values) -> fmi2Status"},
-    {"fmi2DoStep", bound_do_step, METH_O, "fmi2DoStep(component, t, step, fmi2True) -> fmi2Status"},
+     "f() -> status: fmi2SetReal of the fixed value references from the fixed values"},
+    {"fmi2DoStep", bound_do_step, METH_O, "f(t) -> status: fmi2DoStep from t by the fixed step"},
 };
 
 /* The Python function object `call` (0 fmi2GetReal, 1 fmi2SetReal, 2 fmi2DoStep) of
  * `component` with the arrays `references`, `values` of `n` elements (fmi2GetReal,
  * fmi2SetReal) or the step size `step` (fmi2DoStep, called with the communication point);
- * it keeps `keep` (the owner of the arrays) alive.  The caller keeps the instance.  With
- * the GIL. */
+ * it keeps `keep` (the owner of the arrays) alive.  The caller keeps the instance, and
+ * this library loaded while the function exists (its capsule's destructor is here; a
+ * ctypes handle never unloads).  With the GIL. */
 EXPORT PyObject *pendulum3d_bound_call(fmi2Component component, int call,
                                        const fmi2ValueReference references[], size_t n,
                                        fmi2Real values[], fmi2Real step, PyObject *keep)
