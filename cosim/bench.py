@@ -11,10 +11,10 @@ One run on one machine measures circle_ramp (120 s at 1 ms, image camera, robust
 plus the whole ``cosim run --no-plot`` process, the cost of single FMI calls into a
 Python FMU (the plant, and a slave whose step does nothing), and (``--compare``)
 ``cosim compare`` of all eight controllers on both circle scenarios.  Wall times are the
-best of ``--repeat`` runs; the split per FMU comes from the best of as many runs with
-``profile=True`` (the timers add about 1 us per step).  Prints a table and writes
-everything as JSON.  The package imports are deferred to the functions that use them, so
-that ``cosim --help`` stays fast.
+best of ``--repeat`` runs, (a) and (c) alternating run by run; the split per FMU comes
+from the best of as many runs with ``profile=True`` (the timers add about 1 us per
+step).  Prints a table and writes everything as JSON.  The package imports are deferred
+to the functions that use them, so that ``cosim --help`` stays fast.
 """
 
 from __future__ import annotations
@@ -53,32 +53,33 @@ TARGETS = (
 )
 
 
-# -- (a) our master ------------------------------------------------------------------------
-def measure_master(scenario, repeat: int) -> dict:
-    """Best wall time of the master loop, and the per-FMU split of the best profiled run."""
+# -- (a) our master and (c) the direct-call baseline ------------------------------------------
+def measure_loops(scenario, repeat: int) -> tuple[dict, dict]:
+    """Best wall times of (a) the master loop and (c) the direct loop, and the per-FMU
+    split of each one's best profiled run.  The two alternate run by run, so that a
+    change of the machine's load during the measurement reaches both sides of their ratio
+    (one block of each let the direct loop's wall time alone move by 60 % between blocks).
+    """
+    from pendulum3d.cosim.direct import run_direct
     from pendulum3d.cosim.run import run_scenario
 
     def fastest(profile: bool):
-        runs = [run_scenario(scenario, write=False, profile=profile) for _ in range(repeat)]
-        return min(runs, key=lambda run: run.metrics["wall_time_s"])
+        master_runs, direct_runs = [], []
+        for _ in range(repeat):
+            master_runs.append(run_scenario(scenario, write=False, profile=profile))
+            direct_runs.append(run_direct(scenario, profile=profile))
+        return (
+            min(master_runs, key=lambda run: run.metrics["wall_time_s"]),
+            min(direct_runs, key=lambda run: run.metrics["wall_time_s"]),
+        )
 
-    best, profiled = fastest(False), fastest(True)
-    return _summary(best.metrics, profiled.metrics["profile_us_per_step"])
-
-
-# -- (c) direct-call baseline ----------------------------------------------------------------
-def measure_direct(scenario, repeat: int) -> dict:
-    """Best wall time of the direct loop, and its split of the best profiled run."""
-    from pendulum3d.cosim.direct import run_direct
-
-    def fastest(profile: bool):
-        runs = [run_direct(scenario, profile=profile) for _ in range(repeat)]
-        return min(runs, key=lambda run: run.metrics["wall_time_s"])
-
-    best, profiled = fastest(False), fastest(True)
-    steps = profiled.metrics["steps"]
-    split = {name: 1e6 * seconds / steps for name, seconds in profiled.profile.items()}
-    return _summary(best.metrics, split)
+    (master, direct), (master_profiled, direct_profiled) = fastest(False), fastest(True)
+    steps = direct_profiled.metrics["steps"]
+    split = {name: 1e6 * seconds / steps for name, seconds in direct_profiled.profile.items()}
+    return (
+        _summary(master.metrics, master_profiled.metrics["profile_us_per_step"]),
+        _summary(direct.metrics, split),
+    )
 
 
 def _summary(metrics: dict, split_us: dict[str, float]) -> dict:
@@ -348,9 +349,8 @@ def run_benchmark(
         "stop_time_s": scenario.stop_time,
         "step_s": scenario.step,
         "fmi_calls_us": measure_fmi_calls(default_fmu_dir() / "Pendulum3D.fmu", empty_fmu),
-        "master": measure_master(scenario, repeat),
-        "direct": measure_direct(scenario, repeat),
     }
+    report["master"], report["direct"] = measure_loops(scenario, repeat)
     report["coupling_us_per_step"] = {
         name: report["master"]["profile_us_per_step"][name] - value
         for name, value in report["direct"]["profile_us_per_step"].items()
