@@ -1,9 +1,10 @@
 """Animations of runs: the rig in 3D, the camera's own frame, the traces with a cursor.
 
 One picture per frame (:class:`Scene`): a 3D view of the inclined table (3.17) with the
-cart, the rod and the ball at its recorded position (3.20), the reference path and the
-cart's trace so far; beside it the frame the camera took last, rendered again by the
-camera model from the recorded ball position with the scenario's seed
+cart, the rod and the ball at its recorded position (3.20; the double pendulum's two rods
+and balls), the reference path and the cart's trace so far; beside it the frame the
+camera took last, rendered again by the camera model from the recorded ball position
+with the scenario's seed
 (:meth:`pendulum3d.camera.model.CameraModel.sample_frame`), with the true and the detected
 centre marked; below, the angles and the voltages with a cursor at the frame's time; the
 time, the scenario and the controller as text.  Several runs of one scenario (a
@@ -55,6 +56,8 @@ COLUMNS = (
     "plant.vartheta", "controller.V_x", "controller.V_y", "reference.r_x", "reference.r_y",
 )  # fmt: skip
 BALL_INPUTS = ("plant.ball_X", "plant.ball_Y", "plant.ball_Z")
+#: The double pendulum's upper ball, drawn on a second rod from the lower ball.
+UPPER_BALL = ("plant.ball_2_X", "plant.ball_2_Y", "plant.ball_2_Z")
 #: Rows kept for the traces and the cart's path (evenly spaced over the shown interval).
 TRACE_ROWS = 4000
 #: Picture size [px] and resolution: 1280 x 720 (H.264 needs even sides).
@@ -123,6 +126,8 @@ class Recording:
         When the pendulum fell [s].
     camera_note : str
         Why there is no camera panel (empty if there is one).
+    upper : bool
+        A double pendulum: ``at_frames`` and ``trace`` also hold :data:`UPPER_BALL`.
     """
 
     scenario: str
@@ -137,6 +142,7 @@ class Recording:
     at_samples: dict
     fall_time: float | None
     camera_note: str = ""
+    upper: bool = False
 
     def pivot(self, x, y) -> np.ndarray:
         """Pivot (cart) positions in frame 0, ``01R (x, y, 0)`` (3.17), shape (3, ...) [m]."""
@@ -182,6 +188,16 @@ def _sampled(blocks: Iterable[dict], names: list[str], instants: list[np.ndarray
     return out, trace.columns()
 
 
+def _columns_of(scenario) -> list[str]:
+    """The columns drawn of a loaded scenario's run: :data:`COLUMNS`, and
+    :data:`UPPER_BALL` for the double pendulum."""
+    from pendulum3d.cosim.system import DOUBLE_PLANT
+
+    plant = scenario.components.get("plant")
+    double = plant is not None and plant.model_identifier == DOUBLE_PLANT
+    return [*COLUMNS, *UPPER_BALL] if double else list(COLUMNS)
+
+
 def _camera_of(scenario) -> tuple[object, str]:
     """The camera model of a loaded scenario (image mode, our FMU) or why there is none."""
     from pendulum3d.camera.config import build_camera, parameters_from_values
@@ -191,6 +207,8 @@ def _camera_of(scenario) -> tuple[object, str]:
         return None, "no camera in this system"
     if component.fmu is not None:
         return None, f"camera from {component.fmu.name}: not rendered here"
+    if component.model_identifier != "Camera":  # the double pendulum's sees two balls
+        return None, f"camera {component.model_identifier}: not rendered here"
     parameters = parameters_from_values(component.start_values)
     if parameters.mode != "image":
         return None, f"camera in {parameters.mode} mode: no image"
@@ -224,7 +242,8 @@ def recording_of_blocks(
         sample_times = samples * model.period
     else:
         samples, sample_times = np.zeros(len(times), np.int64), times
-    (at_frames, at_samples), trace = _sampled(blocks, list(COLUMNS), [times, sample_times])
+    names = _columns_of(scenario)
+    (at_frames, at_samples), trace = _sampled(blocks, names, [times, sample_times])
     plant = scenario.components["plant"].start_values
     return Recording(
         scenario=scenario.name,
@@ -239,6 +258,7 @@ def recording_of_blocks(
         at_samples={name: at_samples[name] for name in BALL_INPUTS},
         fall_time=fall_time,
         camera_note=note,
+        upper=UPPER_BALL[0] in names,
     )
 
 
@@ -309,7 +329,7 @@ def read_recording(
     t_from, t_to = check_interval(t_from, t_to, first, last, str(folder))
     times = frame_times(t_from, t_to, fps, speed)
     fall = metrics.get("fall_time_s") if metrics.get("fell") else None
-    return recording_of_blocks(scenario, mat_blocks(mat, list(COLUMNS)), times, fall)
+    return recording_of_blocks(scenario, mat_blocks(mat, _columns_of(scenario)), times, fall)
 
 
 def _check_rates(fps: float, speed: float) -> None:
@@ -413,7 +433,9 @@ class Scene:
 
         trace = recording.trace
         # the cart, the reference and the ball (a fall) stay inside the box
-        shown = ("plant.x", "plant.y", "reference.r_x", "reference.r_y", *BALL_INPUTS[:2])
+        balls = (BALL_INPUTS, UPPER_BALL) if recording.upper else (BALL_INPUTS,)
+        shown = ("plant.x", "plant.y", "reference.r_x", "reference.r_y")
+        shown += tuple(name for ball in balls for name in ball[:2])
         reach = max(0.08, *(float(np.nanmax(np.abs(trace[name]))) for name in shown))
         e = 1.25 * reach + CART_HALF_SIDE
         corners = recording.pivot(np.array([-e, e, e, -e, -e]), np.array([-e, -e, e, e, -e]))
@@ -425,7 +447,7 @@ class Scene:
         reference = recording.pivot(trace["reference.r_x"], trace["reference.r_y"])
         axes.plot(*reference, color="k", linewidth=0.8, label="reference path")
         z_low = float(corners[2].min()) - 0.02
-        z_high = recording.l + 0.05
+        z_high = max(recording.l, *(float(np.nanmax(trace[ball[2]])) for ball in balls)) + 0.05
         axes.set(xlim=(-e, e), ylim=(-e, e), zlim=(z_low, z_high))
         axes.set_box_aspect((2 * e, 2 * e, z_high - z_low), zoom=1.1)  # one scale on all axes
         axes.set_xlabel("X₀ [m]", fontsize=8)
@@ -440,10 +462,10 @@ class Scene:
         (cart,) = axes.plot([], [], [], color=CART_COLOUR, linewidth=2.5)
         (rod,) = axes.plot([], [], [], color=ROD_COLOUR, linewidth=2.5)
         (ball,) = axes.plot([], [], [], "o", color=BALL_COLOUR, markersize=11)
-        return {
-            name: self._moving(artist)
-            for name, artist in (("path", path), ("cart", cart), ("rod", rod), ("ball", ball))
-        }
+        artists = {"path": path, "cart": cart, "rod": rod, "ball": ball}
+        if recording.upper:  # the upper rod is the rod's second segment
+            (artists["ball_2"],) = axes.plot([], [], [], "o", color=BALL_COLOUR, markersize=9)
+        return {name: self._moving(artist) for name, artist in artists.items()}
 
     def _traces(self) -> None:
         from pendulum3d.cosim.plots import STYLES
@@ -529,8 +551,13 @@ class Scene:
             square = np.array([[-s, s, s, -s, -s], [-s, -s, s, s, -s]])
             rig["cart"].set_data_3d(*recording.pivot(square[0] + values["plant.x"][i],
                                                      square[1] + values["plant.y"][i]))  # fmt: skip
-            rig["rod"].set_data_3d(*np.column_stack((pivot, ball)))
             rig["ball"].set_data_3d([ball[0]], [ball[1]], [ball[2]])
+            if recording.upper:
+                ball_2 = np.array([values[name][i] for name in UPPER_BALL])
+                rig["ball_2"].set_data_3d([ball_2[0]], [ball_2[1]], [ball_2[2]])
+                rig["rod"].set_data_3d(*np.column_stack((pivot, ball, ball_2)))
+            else:
+                rig["rod"].set_data_3d(*np.column_stack((pivot, ball)))
         for cursor in self.cursors:
             cursor.set_xdata([t, t])
         first = self.recordings[0]

@@ -64,14 +64,15 @@ def test_mp4_has_one_frame_per_instant_and_the_runs_duration(circle_run, tmp_pat
     assert imageio_ffmpeg.count_frames_and_secs(str(fast))[0] == 5
 
 
-def _ball_pixel(scene: Scene, i: int, n: int = 0) -> tuple[int, int]:
-    """Row and column of the recorded ball position of frame ``i`` of run ``n`` through its
-    3D axes' projection (data -> projected 2D -> display pixels, origin bottom left)."""
+def _ball_pixel(scene: Scene, i: int, n: int = 0, ball: str = "ball") -> tuple[int, int]:
+    """Row and column of the recorded position of ``ball`` (``ball_2``: the double
+    pendulum's upper one) of frame ``i`` of run ``n`` through its 3D axes' projection
+    (data -> projected 2D -> display pixels, origin bottom left)."""
     from mpl_toolkits.mplot3d import proj3d
 
     axes = scene.rig_axes[n]
     values = scene.recordings[n].at_frames
-    X, Y, Z = (values[f"plant.ball_{c}"][i] for c in "XYZ")
+    X, Y, Z = (values[f"plant.{ball}_{c}"][i] for c in "XYZ")
     x2, y2, _ = proj3d.proj_transform(X, Y, Z, axes.get_proj())
     column, y = axes.transData.transform((x2, y2))
     height = scene.canvas.get_width_height()[1]
@@ -91,6 +92,24 @@ def test_the_ball_is_drawn_where_its_recorded_position_projects(circle_run):
         assert np.abs(picture[row, column + 40, :3] - ball).max() > 30
         moved.append((row, column))
     assert moved[0] != moved[1]  # the ramp moved the cart and the ball
+
+
+def test_the_double_pendulums_upper_ball_is_drawn_on_its_rod(tmp_path_factory):
+    """Both balls where their recorded positions project, the rod through both."""
+    folder = written_run(tmp_path_factory, "double_regulation", stop_time=0.5)
+    recording = read_recording(folder, fps=10)
+    assert recording.upper
+    scene = Scene([recording])
+    ball = np.array(to_rgb(BALL_COLOUR)) * 255
+    last = len(scene.times) - 1
+    picture = scene.render(last)
+    lower, upper = _ball_pixel(scene, last), _ball_pixel(scene, last, ball="ball_2")
+    assert np.hypot(*np.subtract(lower, upper)) > 40  # two balls, 0.5 m apart
+    for row, column in (lower, upper):
+        assert np.abs(picture[row, column, :3] - ball).max() <= 2
+    rod = np.array(scene.rigs[0]["rod"].get_data_3d())
+    tip = [recording.at_frames[f"plant.ball_2_{c}"][last] for c in "XYZ"]
+    assert rod.shape == (3, 3) and np.array_equal(rod[:, 2], tip)
 
 
 def test_the_camera_panel_is_the_camera_models_frame(circle_run):
@@ -273,6 +292,10 @@ def test_every_shipped_scenario_animates(name, tmp_path_factory):
     picture = scene.render(last)
     row, column = _ball_pixel(scene, last)
     assert np.abs(picture[row, column, :3] - np.array(to_rgb(BALL_COLOUR)) * 255).max() <= 2
+    if name.startswith("double_"):  # its camera sees two balls: no single-ball panel
+        assert scene.camera is None
+        assert scene.recordings[0].camera_note == "camera DoubleCamera: not rendered here"
+        return
     assert scene.camera is not None
     _, true, detected = scene.camera_frame(last)
     assert detected is not None and np.hypot(*np.subtract(detected, true)) < 0.5  # px
