@@ -26,7 +26,8 @@ from pendulum3d.cosim.signals import StopFlag
 from pendulum3d.cosim.watchdog import EXIT_TIMEOUT, CallRecord, Watchdog
 
 pytestmark = [
-    pytest.mark.usefixtures("interrupt_by_default"),  # Ctrl-C as in a terminal
+    # Ctrl-C and a hangup as in a terminal, also under ``nohup`` or ``cmd &``
+    pytest.mark.usefixtures("interrupt_by_default", "hangup_by_default"),
     pytest.mark.skipif(
         threading.current_thread() is not threading.main_thread(),
         reason="signal handlers are installed in the main thread only",
