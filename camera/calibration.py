@@ -10,7 +10,9 @@ the 8 unknowns of (5.3)/(5.4) are fitted to ``(U_i, V_i) -> (X_i, Y_i)``.
 
 The fit here is ``cv2.findHomography`` with all points (method 0): a linear DLT followed by
 Levenberg-Marquardt on the squared errors in ``X, Y``, which is the thesis's non-linear
-least-squares problem. :func:`camera.fit.fit_inverse_mapping` solves the same problem with
+least-squares problem. It runs on OpenCV's baseline code, not on the SIMD kernels OpenCV
+dispatches to by CPU, so that it gives the same bits on every x86-64 machine.
+:func:`camera.fit.fit_inverse_mapping` solves the same problem with
 ``scipy.optimize.least_squares`` for the ``cosim calibrate`` report and the tests; the FMU
 uses this module because it may not import SciPy.
 
@@ -21,6 +23,7 @@ errors of the order of Table 5.1 (see docs/camera.md).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -37,6 +40,38 @@ INK_LEVEL = BACKGROUND_LEVEL
 _CIRCLE_POLYGON_POINTS = 64
 #: Noise-window offsets of the calibration frames (fixed, distinct from ball samples).
 _PATTERN_OFFSET, _PERPENDICULAR_OFFSET, _GRAVITY_OFFSET = (17, 29), (101, 5), (63, 211)
+#: ``cv2.setUseOptimized`` is process-wide: one fit at a time switches it off and back.
+_BASELINE_CODE = threading.Lock()
+
+
+def find_homography(source: np.ndarray, target: np.ndarray) -> np.ndarray | None:
+    """``cv2.findHomography`` with all points (method 0) on OpenCV's baseline code.
+
+    OpenCV chooses its kernels by CPU (``OPENCV_CPU_DISABLE`` emulates an older one), and
+    the DLT and Levenberg-Marquardt steps of the fit round differently with AVX2 and FMA3
+    than without: the tilted scenario's ``H[1, 2]`` is 0.10969298522574938 with them and
+    0.10969298522566437 with AVX alone or with only the baseline. With
+    ``cv2.setUseOptimized(False)`` (which also turns off IPP) the fit takes the baseline
+    path on every CPU, at no cost that matters: it runs once per calibration.
+
+    Parameters
+    ----------
+    source, target : numpy.ndarray, shape (n, 2)
+        Corresponding points, ``n >= 4``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3), or None
+        The homography from ``source`` to ``target``, ``None`` where OpenCV finds none.
+    """
+    with _BASELINE_CODE:
+        optimized = cv2.useOptimized()
+        cv2.setUseOptimized(False)
+        try:
+            homography, _ = cv2.findHomography(source, target, 0)
+        finally:
+            cv2.setUseOptimized(optimized)
+    return homography
 
 
 def pattern_coordinates() -> tuple[np.ndarray, np.ndarray]:
@@ -173,7 +208,7 @@ def calibrate(
         u_b, v_b = u_p, v_p
     U = u - u_p + u_b  # (5.6)
     V = v - v_p + v_b  # (5.7)
-    homography, _ = cv2.findHomography(np.column_stack([U, V]), np.column_stack([X, Y]), 0)
+    homography = find_homography(np.column_stack([U, V]), np.column_stack([X, Y]))
     if homography is None:
         raise ValueError("cv2.findHomography found no mapping for the pattern")
     mapping = InverseMapping.from_homography(homography)

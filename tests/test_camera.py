@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from pendulum3d.camera.calibration import pattern_coordinates
+from pendulum3d.camera.calibration import find_homography, pattern_coordinates
 from pendulum3d.camera.config import CameraParameters, build_camera
 from pendulum3d.camera.fit import fit_inverse_mapping
 from pendulum3d.camera.geometry import CameraGeometry, InverseMapping, angles_from_positions
@@ -76,6 +76,28 @@ def test_inverse_mapping_round_trip_through_an_exact_homography():
     assert mapping(*pixels[0]) == pytest.approx(tuple(plane[0]), abs=1e-8)
     rescaled = InverseMapping.from_homography(3.0 * mapping.homography())
     assert rescaled.parameters == pytest.approx(mapping.parameters, rel=1e-12)
+
+
+@pytest.mark.parametrize("optimized", [True, False])
+def test_the_calibration_fit_runs_on_opencvs_baseline_code_and_leaves_the_switch(optimized):
+    """find_homography is cv2.findHomography with the dispatch off (tests/test_cpu_dispatch.py
+    checks the bits under emulated CPUs); the process's own setting is back afterwards."""
+    geometry = CameraGeometry(theta=1.5 * DEG, gamma=0.8 * DEG)
+    plane = np.random.default_rng(4).uniform(-0.1, 0.1, (30, 2))
+    pixels = geometry.project_points(np.column_stack([plane, np.full(30, L)]))
+    before = cv2.useOptimized()
+    try:
+        cv2.setUseOptimized(optimized)
+        homography = find_homography(pixels, plane)
+        assert cv2.useOptimized() is optimized
+        cv2.setUseOptimized(False)
+        baseline, _ = cv2.findHomography(pixels, plane, 0)
+    finally:
+        cv2.setUseOptimized(before)
+    assert homography.tobytes() == baseline.tobytes()
+    X, Y = InverseMapping.from_homography(homography).map_points(pixels[:, 0], pixels[:, 1])
+    np.testing.assert_allclose(np.column_stack([X, Y]), plane, rtol=0, atol=1e-8)
+    assert find_homography(np.zeros((4, 2)), plane[:4]) is None  # no mapping from one point
 
 
 @pytest.mark.parametrize("bad", [(1.0,) * 7, (1.0,) * 7 + (math.nan,)])
