@@ -12,7 +12,6 @@ a model that asks to end the simulation.
 
 from __future__ import annotations
 
-import atexit
 import hashlib
 import os
 import shutil
@@ -37,11 +36,6 @@ UNITS = {
     "rad": {"rad": "1"}, "m": {"m": "1"}, "s": {"s": "1"}, "rad/s": {"rad": "1", "s": "-1"},
     "V": {"kg": "1", "m": "2", "s": "-3", "A": "-1"},
 }  # fmt: skip
-#: FMUs this process compiled: (model, FMI version, compiler) -> a copy kept until the
-#: process ends.  A later build of the same FMU in this process, or in a fork of it (mutmut
-#: runs each mutant's tests in a fork of the process that ran them all once), copies it.
-_BUILT: dict[tuple[str, str, str], Path] = {}
-_KEPT: list[Path] = []
 #: Value reference of FMI 3.0's independent variable ``time`` (never read or written).
 N_TIME = 63
 #: Binary folder and glue per FMI version.
@@ -336,15 +330,20 @@ def model_description(name: str, model: CModel, version: str) -> bytes:
 
 
 def build_fmu(name: str, version: str, out_dir: Path, compiler: str = "cc") -> Path:
+    """Model ``name`` for FMI ``version`` as ``out_dir/<identifier>.fmu``: a copy of the
+    one :func:`cached` compiled."""
+    identifier = model_identifier(name, version)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu = out_dir / f"{identifier}.fmu"
+    shutil.copyfile(cached([(name, version)], compiler)[identifier], fmu)
+    return fmu
+
+
+def _compile(name: str, version: str, out_dir: Path, compiler: str) -> Path:
     """Compile model ``name`` for FMI ``version`` into ``out_dir/<identifier>.fmu``."""
     model = MODELS[name]
     identifier = model_identifier(name, version)
     fmu = out_dir / f"{identifier}.fmu"
-    kept = _BUILT.get((name, version, compiler))
-    if kept is not None and kept.is_file():
-        out_dir.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(kept, fmu)
-        return fmu
     platform, glue = PLATFORMS[version]
     staging = out_dir / f"{identifier}.staging"
     shutil.rmtree(staging, ignore_errors=True)
@@ -370,20 +369,7 @@ def build_fmu(name: str, version: str, out_dir: Path, compiler: str = "cc") -> P
             if path.is_file():
                 archive.write(path, path.relative_to(staging).as_posix())
     shutil.rmtree(staging)
-    _BUILT[name, version, compiler] = _keep(fmu)
     return fmu
-
-
-def _keep(fmu: Path) -> Path:
-    """A copy of ``fmu`` in this process's folder of built FMUs (removed when the process
-    that made the folder exits; a fork ends with ``os._exit`` and leaves it)."""
-    if not _KEPT:
-        folder, owner = Path(tempfile.mkdtemp(prefix="pendulum3d-c-fmus-")), os.getpid()
-        atexit.register(lambda: os.getpid() == owner and shutil.rmtree(folder, True))
-        _KEPT.append(folder)
-    kept = _KEPT[0] / fmu.name
-    shutil.copyfile(fmu, kept)
-    return kept
 
 
 def build_all(out_dir: Path, compiler: str = "cc") -> dict[str, Path]:
@@ -408,8 +394,10 @@ def sources_digest(compiler: str = "cc") -> str:
 def cached(pairs=None, compiler: str = "cc") -> dict[str, Path]:
     """The FMUs of :func:`build_all` (or of ``pairs``, (model, FMI version) tuples),
     compiled once per version of the sources (:func:`sources_digest`) into the temporary
-    folder and reused by every later test process (a mutation run starts one per mutant).
-    Each FMU is built in a folder of its own and moved into place whole."""
+    folder and reused by every later test process (a mutation run starts one per mutant;
+    the folder stays, as a compiler's cache does). Each FMU is built in a folder of its
+    own and moved into place whole, so processes that build at once never read half an
+    archive."""
     if pairs is None:
         pairs = [(name, version) for name, model in MODELS.items() for version in model.versions]
     folder = Path(tempfile.gettempdir()) / f"pendulum3d-c-fmus-{sources_digest(compiler)}"
@@ -420,7 +408,7 @@ def cached(pairs=None, compiler: str = "cc") -> dict[str, Path]:
         if not target.is_file():
             scratch = Path(tempfile.mkdtemp(dir=folder))
             try:
-                os.replace(build_fmu(name, version, scratch, compiler), target)
+                os.replace(_compile(name, version, scratch, compiler), target)
             finally:
                 shutil.rmtree(scratch, ignore_errors=True)
         built[model_identifier(name, version)] = target
