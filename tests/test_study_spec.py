@@ -298,6 +298,22 @@ def test_a_base_without_a_controller_is_named_by_the_base(tmp_path):
     assert study.cases[0].document["controller"] == {"name": "pid"}
 
 
+def test_without_controllers_the_bases_controller_runs_as_it_stands(tmp_path):
+    """A base that ``cosim run`` refuses (a built-in id with a law's keys) is refused
+    naming the base, not run as the built-in without them; ``controllers`` replaces it."""
+    (tmp_path / "hold.py").write_text(HOLD)
+    for section, refused in [
+        ({"name": "pid", "law": "hold.py:Hold"}, "controller.name: 'pid' is not allowed: no "
+         "such key with controller.law (allowed: law, parameters)"),
+        ({"name": "pid", "parameters": {"gain": 1.0}}, "controller.parameters: {'gain': 1.0} is "
+         "not allowed: parameters of a controller.law"),
+    ]:  # fmt: skip
+        base, _ = written_base(tmp_path, controller=section)
+        assert refusal({"scenario": str(base)}).startswith(f"{base}: {refused}")
+        replaced = spec.load_study({"scenario": str(base), "controllers": ["pid"]})
+        assert replaced.cases[0].document["controller"] == {"name": "pid"}
+
+
 # -- the study file ------------------------------------------------------------------------------
 def test_an_unknown_key_of_a_study_file_names_the_file_and_the_keys_allowed(tmp_path, capsys):
     base_scenario(tmp_path)

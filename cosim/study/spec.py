@@ -185,7 +185,7 @@ def load_study(
     base = _base_scenario(source, document, folder)
     base_document = _absolute_fmu_paths(read_document(base), base.parent)
     base_document.setdefault("name", base.stem)
-    controllers = _controllers(source, document, base_document)
+    controllers = _controllers(source, document.get("controllers"))
     grid = {
         key: _grid_values(source, key, value)
         for key, value in mapping(source, "vary", document.get("vary") or {}).items()
@@ -284,14 +284,13 @@ def _absolute_fmu_paths(document: dict, folder: Path) -> dict:
     return document
 
 
-def _controllers(source: str, document: dict, base: dict) -> list[str]:
+def _controllers(source: str, value: Any) -> list[str | None]:
+    """The study's ``controllers``; without, ``[None]``: the base scenario's controller
+    section as it stands (load_scenario names its errors, as ``cosim run`` would)."""
     from pendulum3d.controllers.registry import CONTROLLERS
 
-    value = document.get("controllers")
     if value is None:
-        section = base.get("controller")
-        name = section.get("name") if isinstance(section, dict) else None
-        return [name]  # load_scenario names the base scenario's error, if any
+        return [None]
     if not isinstance(value, list) or not value:
         raise ScenarioError(source, "controllers", value, "a non-empty list of controller ids")
     for name in value:
