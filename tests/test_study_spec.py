@@ -204,6 +204,12 @@ def test_a_range_that_misses_its_stop_is_refused(tmp_path, range_, message):
     assert error.startswith("<study>: vary.plant.l") and error.endswith(message)
 
 
+def test_a_long_range_is_not_refused_for_the_rounding_of_its_steps():
+    """2.8 / 0.001 is 2799.9999999999995 in floating point: still 2801 values."""
+    values = spec._grid_values("<s>", "k", {"start": 0, "stop": 2.8, "step": 0.001})
+    assert len(values) == 2801 and values[1234] == 1.234 and values[-1] == 2.8
+
+
 # -- the base scenario ---------------------------------------------------------------------------
 def test_a_dict_study_finds_its_base_in_base_dir_else_the_working_folder(
     tmp_path, monkeypatch, fmu_dir
@@ -221,6 +227,12 @@ def test_a_dict_study_finds_its_base_in_base_dir_else_the_working_folder(
     assert here.base == Path("base.yaml") and here.cases[0].scenario.stop_time == 3.0
     absolute = spec.load_study({"scenario": str(tmp_path / "given" / "base.yaml")})
     assert absolute.base == tmp_path / "given" / "base.yaml"
+    for folder in ("given", "cwd"):  # a law of the study: from the same folder
+        (tmp_path / folder / "hold.py").write_text(HOLD)
+    law = {"scenario": "base.yaml", "controllers": ["hold.py:Hold"]}
+    for study, folder in [(spec.load_study(law, base_dir=tmp_path / "given"), "given"),
+                          (spec.load_study(law), "cwd")]:  # fmt: skip
+        assert study.cases[0].document["controller"] == {"law": f"{tmp_path / folder}/hold.py:Hold"}
 
 
 def test_a_shipped_scenario_is_found_by_its_name(tmp_path, monkeypatch, fmu_dir):

@@ -160,7 +160,8 @@ def load_study(
     fmu_dir : path, optional
         Where our FMUs are built (default: as ``cosim run``).
     base_dir : path, optional
-        Folder the ``scenario:`` of a dict study is relative to (default: the working folder).
+        Folder the paths of a dict study (its ``scenario:``, laws and ``fmu`` values) are
+        relative to (default: the working folder).
 
     Raises
     ------
