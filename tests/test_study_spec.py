@@ -15,9 +15,9 @@ import yaml
 from pendulum3d.cosim.build import build_all
 from pendulum3d.cosim.cli import main
 from pendulum3d.cosim.scenario import ScenarioError
+from pendulum3d.cosim.scenario.schema import SHIPPED_SCENARIOS
 from pendulum3d.cosim.study import spec
 
-from .conftest import SCENARIOS
 from .test_sweep import base_scenario, write_study
 
 #: A law that holds the cart: ``file.py:Class`` in a study's ``controllers``.
@@ -239,8 +239,8 @@ def test_a_shipped_scenario_is_found_by_its_name(tmp_path, monkeypatch, fmu_dir)
     monkeypatch.setenv("COSIM_FMU_DIR", str(fmu_dir))
     monkeypatch.chdir(tmp_path)
     study = spec.load_study({"scenario": "regulation", "stop_time": 0.5})
-    assert study.base == SCENARIOS / "regulation.yaml"
-    shipped = yaml.safe_load((SCENARIOS / "regulation.yaml").read_text())
+    assert study.base == SHIPPED_SCENARIOS / "regulation.yaml"  # scenarios/ of the package
+    shipped = yaml.safe_load(study.base.read_text())
     assert study.cases[0].document == {**shipped, "stop_time": 0.5}
     path = write_study(tmp_path, {"scenario": "nowhere.yaml"})
     assert refusal(path) == "nowhere.yaml: no such file"
