@@ -83,6 +83,11 @@ def test_delay_must_be_whole_steps():
     assert delay_steps(0.008, 1e-6) == 8000
     with pytest.raises(ValueError, match="whole multiple"):
         delay_steps(0.0085, H)
+    # below one step the tolerance is 1e-9 of one step: rounding, not a part of a step
+    for whole in (0, 1):
+        assert delay_steps((whole + 0.5e-9) * H, H) == whole
+        with pytest.raises(ValueError, match="whole multiple"):
+            delay_steps((whole + 1.5e-9) * H, H)
     for delay, h in ((-0.001, H), (0.008, 0.0)):
         with pytest.raises(ValueError) as error:
             delay_steps(delay, h)
