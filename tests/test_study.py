@@ -1072,15 +1072,24 @@ def test_the_figures_and_keys_summarised(tmp_path):
     assert report._file_name("controller.design.Q[0] / 2") == "controller.design.Q_0_2"  # a PNG's
 
 
+SAMPLE_L = {"n": 2, "plant.l": {"uniform": [0.4, 0.6]}}
+
+
 @pytest.mark.parametrize(
     "study, plots",
     [
+        ({"vary": {"camera.delay": [0.0, 0.01]}}, ["metrics_vs_camera.delay.png"]),
+        ({"vary": {"camera.mode": ["geometric", "image"]}}, []),  # no number to plot against
         ({"vary": {"camera.delay": [0.0, 0.01], "plant.l": [0.4, 0.5]}}, ["balance_map.png"]),
+        ({"vary": {"camera.delay": [0.0], "plant.l": [0.5], "plant.M_B": [0.5]}}, []),
         (
-            {
-                "vary": {"camera.delay": [0.0]},
-                "sample": {"n": 2, "plant.l": {"uniform": [0.4, 0.6]}},
-            },
+            {"vary": {"camera.delay": [0.0]}, "sample": SAMPLE_L},
+            ["balance_map.png", "success_rate.png", "distributions.png"],
+        ),
+        ({"sample": SAMPLE_L}, ["success_rate.png", "distributions.png"]),
+        ({"sample": SAMPLE_L, "metrics": ["fell"]}, ["success_rate.png"]),
+        (
+            {"sample": {**SAMPLE_L, "camera.delay": {"uniform": [0.0, 0.01]}}},
             ["balance_map.png", "success_rate.png", "distributions.png"],
         ),
     ],
