@@ -112,6 +112,14 @@ def _pyplot():
     return plt
 
 
+def _save(figure, path: Path) -> Path:
+    """Lay ``figure`` out, write it to ``path`` (PNG) and close it; ``path``."""
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    _pyplot().close(figure)
+    return path
+
+
 def _file_name(key: str) -> str:
     return re.sub(r"[^0-9A-Za-z_.-]+", "_", key)
 
@@ -154,11 +162,7 @@ def _metrics_against(out, study, records, key, figures) -> Path:
     for axis in axes[:, 0]:
         axis.grid(True, alpha=0.4)
     figure.suptitle(f"{study.name}: metrics against {key} (x: did not balance)")
-    figure.tight_layout()
-    path = out / f"metrics_vs_{_file_name(key)}.png"
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _save(figure, out / f"metrics_vs_{_file_name(key)}.png")
 
 
 def _number(value) -> float:
@@ -195,11 +199,7 @@ def _balance_map(out, study, records, keys) -> Path:
     for axis in list(axes.flat)[n:]:
         axis.set_visible(False)
     figure.suptitle(f"{study.name}: where each controller balances")
-    figure.tight_layout()
-    path = out / "balance_map.png"
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _save(figure, out / "balance_map.png")
 
 
 def _sample_plots(out, study, records, figures) -> list[Path]:
@@ -216,10 +216,7 @@ def _sample_plots(out, study, records, figures) -> list[Path]:
     for i, rate in enumerate(rates):
         axis.text(i, rate + 1, f"{rate:.0f} %", ha="center", fontsize=9)
     axis.set_title(f"{study.name}: success rate over {study.n_samples} random cases")
-    figure.tight_layout()
-    paths = [out / "success_rate.png"]
-    figure.savefig(paths[0], dpi=110)
-    plt.close(figure)
+    paths = [_save(figure, out / "success_rate.png")]
     if figures:
         figure, axes = plt.subplots(
             len(figures), 1, figsize=(8.0, 2.8 * len(figures)), squeeze=False
@@ -241,8 +238,5 @@ def _sample_plots(out, study, records, figures) -> list[Path]:
             axis.set_ylabel(name, fontsize=8)
             axis.grid(True, alpha=0.4)
         figure.suptitle(f"{study.name}: metrics of the balancing cases")
-        figure.tight_layout()
-        paths.append(out / "distributions.png")
-        figure.savefig(paths[1], dpi=110)
-        plt.close(figure)
+        paths.append(_save(figure, out / "distributions.png"))
     return paths
