@@ -27,6 +27,19 @@ BOOKKEEPING = {"fell", "completed", "fall_time_s", "simulated_time_s", "steps", 
 DEFAULT_FIGURES = ("max_abs_psi_deg", "rms_psi_window_deg", "max_abs_V_x")
 #: Marker colour of each status in the maps.
 COLOURS = {"ok": "tab:green", "fell": "tab:red", "timeout": "tab:purple", "error": "black"}
+#: Sizes of the plots, for a report page: resolution [dpi], figure width, height per
+#: panel and per map panel, the success rate's width per controller (at least
+#: ``BAR_MIN_WIDTH``) and height [in].
+DPI = 110
+WIDTH, PANEL_HEIGHT, BOX_PANEL_HEIGHT, MAP_PANEL = 8.0, 2.6, 2.8, (5.0, 4.0)
+BAR_WIDTH, BAR_MIN_WIDTH, BAR_HEIGHT = 1.6, 5.0, 3.5
+#: Font sizes [pt]: legends (the map's smaller), metric names on the y axes, the map's
+#: panel titles, the bars' percentages.
+LEGEND_PT, MAP_LEGEND_PT, METRIC_PT, MAP_TITLE_PT, BAR_LABEL_PT = 8, 7, 8, 10, 9
+#: Marker sizes [pt]: the balance line, a case's metric, a case in the map (area, pt^2).
+LINE_MARKER, CASE_MARKER, MAP_MARKER_AREA = 3, 4, 14
+#: The success rate's axis top and its labels' height above the bars [%].
+RATE_TOP, RATE_LABEL_ABOVE = 105, 1
 
 
 def figures_of(study: Study) -> list[str]:
@@ -115,7 +128,7 @@ def _pyplot():
 def _save(figure, path: Path) -> Path:
     """Lay ``figure`` out, write it to ``path`` (PNG) and close it; ``path``."""
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    figure.savefig(path, dpi=DPI)
     _pyplot().close(figure)
     return path
 
@@ -141,23 +154,25 @@ def plot_study(out: Path, study: Study, records: list[dict]) -> list[Path]:
 def _metrics_against(out, study, records, key, figures) -> Path:
     plt = _pyplot()
     rows = len(figures) + 1
-    figure, axes = plt.subplots(rows, 1, figsize=(8.0, 2.6 * rows), sharex=True, squeeze=False)
+    figure, axes = plt.subplots(
+        rows, 1, figsize=(WIDTH, PANEL_HEIGHT * rows), sharex=True, squeeze=False
+    )
     for controller in study.controllers:
         mine = [r for r in records if r["controller"] == controller]
         x = [r["values"][key] for r in mine]
         balanced = [1.0 if r["status"] == "ok" else 0.0 for r in mine]
-        (line,) = axes[0, 0].plot(x, balanced, "o-", label=controller, markersize=3)
+        (line,) = axes[0, 0].plot(x, balanced, "o-", label=controller, markersize=LINE_MARKER)
         for axis, name in zip(axes[1:, 0], figures, strict=True):
             y = [_number((r["metrics"] or {}).get(name)) for r in mine]
             axis.plot(x, y, "-", color=line.get_color())
             for r, xv, yv in zip(mine, x, y, strict=True):
                 marker = "o" if r["status"] == "ok" else "x"
-                axis.plot([xv], [yv], marker, color=line.get_color(), markersize=4)
+                axis.plot([xv], [yv], marker, color=line.get_color(), markersize=CASE_MARKER)
     axes[0, 0].set_ylabel("balances")
     axes[0, 0].set_yticks([0, 1], ["no", "yes"])
-    axes[0, 0].legend(fontsize=8, loc="best")
+    axes[0, 0].legend(fontsize=LEGEND_PT, loc="best")
     for axis, name in zip(axes[1:, 0], figures, strict=True):
-        axis.set_ylabel(name, fontsize=8)
+        axis.set_ylabel(name, fontsize=METRIC_PT)
     axes[-1, 0].set_xlabel(key)
     for axis in axes[:, 0]:
         axis.grid(True, alpha=0.4)
@@ -175,7 +190,12 @@ def _balance_map(out, study, records, keys) -> Path:
     columns = min(n, 2)
     rows = math.ceil(n / columns)
     figure, axes = plt.subplots(
-        rows, columns, figsize=(5.0 * columns, 4.0 * rows), squeeze=False, sharex=True, sharey=True
+        rows,
+        columns,
+        figsize=(MAP_PANEL[0] * columns, MAP_PANEL[1] * rows),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
     )
     for axis, controller in zip(axes.flat, study.controllers, strict=False):
         mine = [r for r in records if r["controller"] == controller]
@@ -185,17 +205,17 @@ def _balance_map(out, study, records, keys) -> Path:
                 axis.scatter(
                     [r["values"][keys[0]] for r in chosen],
                     [r["values"][keys[1]] for r in chosen],
-                    s=14,
+                    s=MAP_MARKER_AREA,
                     color=COLOURS[status],
                     label=status,
                     marker="o" if status == "ok" else "x",
                 )
         ok = sum(r["status"] == "ok" for r in mine)
-        axis.set_title(f"{controller}: balances in {ok}/{len(mine)}", fontsize=10)
+        axis.set_title(f"{controller}: balances in {ok}/{len(mine)}", fontsize=MAP_TITLE_PT)
         axis.set_xlabel(keys[0])
         axis.set_ylabel(keys[1])
         axis.grid(True, alpha=0.4)
-        axis.legend(fontsize=7, loc="best")
+        axis.legend(fontsize=MAP_LEGEND_PT, loc="best")
     for axis in list(axes.flat)[n:]:
         axis.set_visible(False)
     figure.suptitle(f"{study.name}: where each controller balances")
@@ -209,17 +229,19 @@ def _sample_plots(out, study, records, figures) -> list[Path]:
     for controller in controllers:
         mine = [r for r in records if r["controller"] == controller]
         rates.append(100.0 * sum(r["status"] == "ok" for r in mine) / max(len(mine), 1))
-    figure, axis = plt.subplots(figsize=(max(5.0, 1.6 * len(controllers)), 3.5))
+    figure, axis = plt.subplots(
+        figsize=(max(BAR_MIN_WIDTH, BAR_WIDTH * len(controllers)), BAR_HEIGHT)
+    )
     axis.bar(controllers, rates, color="tab:green")
     axis.set_ylabel("balanced [%]")
-    axis.set_ylim(0, 105)
+    axis.set_ylim(0, RATE_TOP)
     for i, rate in enumerate(rates):
-        axis.text(i, rate + 1, f"{rate:.0f} %", ha="center", fontsize=9)
+        axis.text(i, rate + RATE_LABEL_ABOVE, f"{rate:.0f} %", ha="center", fontsize=BAR_LABEL_PT)
     axis.set_title(f"{study.name}: success rate over {study.n_samples} random cases")
     paths = [_save(figure, out / "success_rate.png")]
     if figures:
         figure, axes = plt.subplots(
-            len(figures), 1, figsize=(8.0, 2.8 * len(figures)), squeeze=False
+            len(figures), 1, figsize=(WIDTH, BOX_PANEL_HEIGHT * len(figures)), squeeze=False
         )
         for axis, name in zip(axes[:, 0], figures, strict=True):
             data = [
@@ -235,7 +257,7 @@ def _sample_plots(out, study, records, figures) -> list[Path]:
             ]
             axis.boxplot(data)
             axis.set_xticks(range(1, len(controllers) + 1), controllers)
-            axis.set_ylabel(name, fontsize=8)
+            axis.set_ylabel(name, fontsize=METRIC_PT)
             axis.grid(True, alpha=0.4)
         figure.suptitle(f"{study.name}: metrics of the balancing cases")
         paths.append(_save(figure, out / "distributions.png"))
