@@ -7,6 +7,12 @@
 #                                       # these pytest arguments in place of the selection
 #   MUTATION_MUTANTS='pendulum3d.cosim.master.x_algebraic_loops*' tests/mutation.sh ...
 #                                       # only the mutants of these names (mutmut's globs)
+#   MUTATION_ISOLATION=forkserver tests/mutation.sh ... # mutmut's process_isolation: each
+#                                       # mutant forked from a server that only collected the
+#                                       # tests, not from mutmut's process that ran them: a
+#                                       # thread they left there (Dask's offload thread, which
+#                                       # every scheduler in the process uses) is missing in a
+#                                       # forked child, and a Dask cluster there hangs
 #   tests/mutation.sh --plan [NAME ...]     # the runs of tests/mutation-plan.txt (each module
 #                                       # on the tests written for it), or those named
 #
@@ -24,13 +30,14 @@ if [ "${1:-}" = "--plan" ]; then  # tests/mutation-plan.txt: one run per line, $
     shift
     set -f  # the modules and mutant names are globs for the staged tree and for mutmut
     stages=()
-    while IFS='|' read -r name modules selection mutants; do
+    while IFS='|' read -r name modules selection mutants isolation; do
         name=${name//[[:space:]]/}
         case "$name" in ''|'#'*) continue ;; esac
         if [ "$#" -gt 0 ] && ! printf '%s\n' "$@" | grep -qx "$name"; then continue; fi
         echo "$name: $stage-$name.log" >&2
         # shellcheck disable=SC2086  # the modules are split on spaces
         MUTATION_DIR="$stage-$name" MUTATION_TESTS="$selection" MUTATION_MUTANTS="$mutants" \
+            MUTATION_ISOLATION="${isolation//[[:space:]]/}" \
             bash "$0" $modules > "$stage-$name.log" 2>&1 < /dev/null
         stages+=("$stage-$name")
     done < "$root/tests/mutation-plan.txt"
@@ -62,6 +69,10 @@ if os.environ.get("MUTATION_TESTS"):
         r"(?ms)^pytest_add_cli_args_test_selection = \[.*?\n\]",
         lambda _: f"pytest_add_cli_args_test_selection = {selection}",
         text,
+    )
+if os.environ.get("MUTATION_ISOLATION"):
+    text = text.replace(
+        "[tool.mutmut]\n", f'[tool.mutmut]\nprocess_isolation = "{os.environ["MUTATION_ISOLATION"]}"\n'
     )
 for name in re.findall(r'"(tests/test_\w+\.py)",\n', text):
     if not (stage / name).exists():
