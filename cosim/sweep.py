@@ -136,8 +136,9 @@ def execute(
     reported as ``error``.  Ctrl-C, SIGTERM or SIGHUP (a KeyboardInterrupt,
     :mod:`pendulum3d.cosim.signals`) stops the cases running on a worker then (their
     runner processes killed, also on a cluster given by ``scheduler``) and reports them
-    with status ``interrupted``, cancels what is left and raises it again; leaving this
-    function closes a local cluster, whose worker processes end with it.
+    with status ``interrupted`` and raises it again.  Leaving this function, by its end or
+    an exception, closes its client, which releases the cases not finished (Dask runs
+    none of them after), and a local cluster, whose worker processes end with it.
     """
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
@@ -153,14 +154,13 @@ def execute(
             key = f"case-{case.id}-{token}"
             payload = {
                 "key": key,
-                "id": case.id,
                 "document": case.document,
                 "ours": ours,
                 "foreign": foreign[case.id],
                 "timeout_s": timeout_s,
                 "columns": columns,
             }
-            futures[client.submit(run_case, payload, key=key, pure=False)] = case
+            futures[client.submit(run_case, payload, key=key)] = case
         try:
             for future in as_completed(futures):
                 case = futures.pop(future)
@@ -168,7 +168,7 @@ def execute(
                     reply = future.result()
                 except KilledWorker as error:
                     reply = _lost(f"every worker that ran it died ({error})")
-                except Exception as error:  # a task that failed on the worker itself
+                except Exception as error:  # failed on the worker itself, cancelled on the cluster
                     reply = _lost(f"{type(error).__name__}: {error}")
                 future.release()
                 on_reply(case, reply)
@@ -176,10 +176,6 @@ def execute(
             with signals.deferred():  # a second signal waits until this is written
                 for case in _stop_running(client, {f.key: case for f, case in futures.items()}):
                     on_reply(case, _interrupted(signals.signal_of(stop)))
-                client.cancel(list(futures))
-            raise
-        except BaseException:
-            client.cancel(list(futures))
             raise
 
 

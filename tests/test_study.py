@@ -1,6 +1,6 @@
 """Studies in the test process: the study file's checks, the case table, resume, the
-summary, and the worker's and runner's handling of one case (no Dask cluster, no FMU run:
-the engine that runs the cases is replaced by canned replies)."""
+summary, the worker's and runner's handling of one case, and the engine on a Dask cluster
+of threads in this process (no FMU run: canned replies stand in for the cases)."""
 
 from __future__ import annotations
 
@@ -16,15 +16,19 @@ import sys
 import tempfile
 import threading
 import time
+from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from pathlib import Path
 from types import SimpleNamespace
 
+import distributed
 import numpy as np
 import pytest
 import yaml
+from distributed import Future, get_client
+from distributed.scheduler import KilledWorker
 
-from pendulum3d.cosim import sweep
+from pendulum3d.cosim import signals, sweep
 from pendulum3d.cosim.build import build_all
 from pendulum3d.cosim.results import OutputError
 from pendulum3d.cosim.scenario import ScenarioError
@@ -745,7 +749,6 @@ def payload(key: str, do: str = "run", timeout_s: float = 30.0, **fields) -> dic
     """A case as the study sends it to a worker (no FMU of ours, none brought)."""
     return {
         "key": key,
-        "id": key,
         "document": {"do": do, "controller": {"name": "pid"}},
         "ours": {},
         "foreign": {},
@@ -1107,12 +1110,18 @@ def threads_cluster():
 
 #: Set by the case that waits to be stopped, once it runs.
 WAITING = threading.Event()
+#: The task keys of the runs of the case that waits for a second study to run it too.
+TWICE: list[str] = []
+#: The last worker of a case whose every worker died.
+LAST_WORKER = SimpleNamespace(address="tcp://127.0.0.1:40001")
 
 
 def canned_case(payload: dict) -> dict:
     """In place of :func:`pendulum3d.cosim.study.worker.run_case`, by the case's delay:
     0.0 and 0.01 answer with the FMUs the worker found, 0.02 raises, 0.03 waits until
-    :func:`~pendulum3d.cosim.study.worker.stop_cases` stops it; 0.01 first waits for it."""
+    :func:`~pendulum3d.cosim.study.worker.stop_cases` stops it, 0.01 first waits for it;
+    0.04 ends as a case whose every worker died, 0.05 is cancelled on the cluster meanwhile
+    (as by a restart of a shared scheduler), and 0.06 waits for a second run of itself."""
     delay = payload["document"]["camera"]["delay"]
     if delay == 0.02:
         raise RuntimeError("the worker's disk is full")
@@ -1125,54 +1134,141 @@ def canned_case(payload: dict) -> dict:
         worker._RUNNING.pop(payload["key"], None)
         worker._STOPPED.discard(payload["key"])
         return reply("error", "stopped")
+    if delay == 0.04:  # what the client sees of it (the scheduler raises this)
+        raise KilledWorker(payload["key"], LAST_WORKER, 3)
+    if delay == 0.05:
+        get_client().cancel([Future(payload["key"])], force=True)
+        return reply("ok")
+    if delay == 0.06:
+        TWICE.append(payload["key"])
+        deadline = time.monotonic() + 10.0  # run once only: the test fails, not hangs
+        while len(TWICE) < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return reply("ok", runs=len(TWICE))
     if delay == 0.01:
         WAITING.wait(30.0)
     fmus = sorted(os.listdir(worker.fmu_folder(payload["ours"])))
-    return reply("ok", fmus=fmus, timeout_s=payload["timeout_s"], columns=payload["columns"])
+    brought = {
+        instance: worker.digest_of(worker._blob(digest).read_bytes())
+        for instance, digest in payload["foreign"].items()
+    }
+    return reply(
+        "ok", fmus=fmus, brought=brought, timeout_s=payload["timeout_s"], columns=payload["columns"]
+    )
 
 
 def test_the_engine_runs_each_case_on_the_cluster_with_the_fmus(
-    tmp_path, cache, monkeypatch, threads_cluster
+    tmp_path, cache, monkeypatch, threads_cluster, fmu_dir
 ):
-    study = load(tmp_path, vary={"camera.delay": [0.0, 0.02]})
+    """Each case with our FMUs and the one it brings, stored on the worker; a case that
+    failed on the worker, whose every worker died or that was cancelled on the cluster is
+    an error of its own, with the reason, and the others run."""
+    mine = build_all(fmu_dir, only=["Pid"])["Pid"].read_bytes()
+    (tmp_path / "Mine.fmu").write_bytes(mine)
+    base = base_scenario(tmp_path, controller={"fmu": "Mine.fmu", "name": "pid"})
+    study = spec.load_study({"scenario": base, "vary": {"camera.delay": [0.0, 0.02, 0.04, 0.05]}})
     monkeypatch.setattr(sweep, "run_case", canned_case)
-    replies = []
-    sweep.execute(study.cases, lambda case, r: replies.append((case.index, r)), timeout_s=7.0,
+    monkeypatch.setattr(distributed, "LocalCluster", None)  # the scheduler given: none started
+    replies = {}
+    sweep.execute(study.cases, lambda case, r: replies.update({case.index: r}), timeout_s=7.0,
                   scheduler=threads_cluster, columns=True)  # fmt: skip
-    replies.sort(key=lambda pair: pair[0])
-    assert [index for index, _ in replies] == [0, 1]
-    ok = replies[0][1]
+    assert sorted(replies) == [0, 1, 2, 3]
+    ok = replies[0]
     assert ok["status"] == "ok" and ok["metrics"]["timeout_s"] == 7.0 and ok["metrics"]["columns"]
-    ours = {c.model_identifier for c in study.cases[0].scenario.components.values()}
-    assert ok["metrics"]["fmus"] == sorted(f"{name}.fmu" for name in ours)
-    assert replies[1][1] == sweep._lost("RuntimeError: the worker's disk is full")
-    assert replies[1][1]["status"] == "error"
+    assert ok["metrics"]["fmus"] == ["Camera.fmu", "Pendulum3D.fmu", "Reference.fmu"]
+    assert ok["metrics"]["brought"] == {"controller": hashlib.sha256(mine).hexdigest()}
+    assert replies[1] == sweep._lost("RuntimeError: the worker's disk is full")
+    assert replies[1]["status"] == "error"
+    died, key = replies[2], f"case-{study.cases[2].id}-"
+    assert (died["status"], died["metrics"]) == ("error", None)
+    assert died["message"].startswith(
+        f"every worker that ran it died (Attempted to run task '{key}"
+    )
+    assert "on 4 different workers" in died["message"] and LAST_WORKER.address in died["message"]
+    cancelled, key = replies[3], f"case-{study.cases[3].id}-"
+    assert (cancelled["status"], cancelled["metrics"]) == ("error", None)
+    assert cancelled["message"].startswith(f"FutureCancelledError: {key}")
     called = []
     sweep.execute([], lambda *a: called.append(a), timeout_s=1.0, scheduler="tcp://nowhere:1")
     assert called == []
 
 
+@pytest.mark.parametrize(
+    "stop, said",
+    [
+        (KeyboardInterrupt(), "interrupted (Ctrl-C)"),
+        (signals.Terminated(signal.SIGTERM), "terminated (SIGTERM)"),
+    ],
+)
 def test_a_stopped_engine_reports_the_running_cases_as_interrupted(
-    tmp_path, cache, monkeypatch, threads_cluster
+    tmp_path, cache, monkeypatch, threads_cluster, stop, said
 ):
-    """Ctrl-C after the first reply: the case running then is interrupted (stopped on its
-    worker), the one not started yet is not reported, and the interrupt goes on."""
+    """Ctrl-C or SIGTERM after the first reply: the case running then is interrupted
+    (stopped on its worker), the one not started yet is not reported, and the interrupt
+    goes on.  No trajectories come back unless asked."""
     study = load(tmp_path, vary={"camera.delay": [0.01, 0.03, 0.0]})
     monkeypatch.setattr(sweep, "run_case", canned_case)
     WAITING.clear()
     replies = []
 
     def on_reply(case, r):
-        replies.append((case.values["camera.delay"], r["status"], r["message"]))
+        columns = None if r["metrics"] is None else r["metrics"]["columns"]
+        replies.append((case.values["camera.delay"], r["status"], r["message"], columns))
         if len(replies) == 1:
-            raise KeyboardInterrupt
+            raise stop
 
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(type(stop)):
         sweep.execute(study.cases, on_reply, timeout_s=7.0, scheduler=threads_cluster)
     assert replies == [
-        (0.01, "ok", None),
-        (0.03, "interrupted", "interrupted (Ctrl-C) while it ran; --resume runs it again"),
+        (0.01, "ok", None, False),
+        (0.03, "interrupted", f"{said} while it ran; --resume runs it again", None),
     ]
+
+
+def test_two_studies_at_once_on_one_cluster_each_run_their_cases(
+    tmp_path, cache, monkeypatch, threads_cluster
+):
+    """A cluster given by --scheduler serves two studies at once (two users, a sweep and a
+    compare): a case that both run runs once for each."""
+    study = load(tmp_path, vary={"camera.delay": [0.06]})
+    monkeypatch.setattr(sweep, "run_case", canned_case)
+    TWICE.clear()
+    replies = []
+
+    def run_study():
+        sweep.execute(study.cases, lambda case, r: replies.append(r), timeout_s=7.0,
+                      scheduler=threads_cluster)  # fmt: skip
+
+    other = threading.Thread(target=run_study)
+    other.start()
+    deadline = time.monotonic() + 30.0
+    while not TWICE and time.monotonic() < deadline:  # the other study's case runs
+        other.join(0.01)
+    run_study()
+    other.join(30.0)
+    assert [(r["status"], r["metrics"]["runs"]) for r in replies] == [("ok", 2), ("ok", 2)]
+    assert len(set(TWICE)) == 2
+
+
+def test_the_engine_runs_on_a_local_cluster_of_the_workers_asked(
+    tmp_path, cache, monkeypatch, threads_cluster
+):
+    """``--workers`` without ``--scheduler``: the local cluster's size (a cluster in this
+    process stands in for it)."""
+    asked, given = [], sweep.dask_client
+
+    @contextmanager
+    def local_cluster(workers, scheduler):
+        asked.append((workers, scheduler))
+        with given(scheduler=threads_cluster) as client:
+            yield client
+
+    monkeypatch.setattr(sweep, "dask_client", local_cluster)
+    monkeypatch.setattr(sweep, "run_case", canned_case)
+    study = load(tmp_path, vary={"camera.delay": [0.0]})
+    replies = []
+    sweep.execute(study.cases, lambda case, r: replies.append(r), timeout_s=7.0, workers=3)
+    assert asked == [(3, None)] and [r["status"] for r in replies] == ["ok"]
 
 
 def test_a_scheduler_that_cannot_be_reached_is_a_command_line_error():
@@ -1186,8 +1282,6 @@ def test_a_scheduler_that_cannot_be_reached_is_a_command_line_error():
 def test_a_local_cluster_has_one_single_threaded_worker_process_per_core(monkeypatch):
     """pythonfmu FMUs share their process's interpreter: one case per process; the
     cluster and its client are closed when the study leaves them."""
-    import distributed
-
     made = []
 
     class Closable:

@@ -186,7 +186,7 @@ def run_case(payload: dict) -> dict:
     Parameters
     ----------
     payload : dict
-        ``key`` (the task's); ``id``; ``document`` (the case's scenario); ``ours`` (model
+        ``key`` (the task's); ``document`` (the case's scenario); ``ours`` (model
         identifier -> digest); ``foreign`` (instance -> digest of its ``fmu:``);
         ``timeout_s``; ``columns`` (whether to return the trajectories).
 
