@@ -340,3 +340,53 @@ def test_the_success_rate_keeps_its_scale_and_widens_with_the_controllers(tmp_pa
     assert panel_height(three["distributions.png"]) == pytest.approx(
         panel_height(five["distributions.png"])
     )
+
+
+# -- the sizes of a report page --------------------------------------------------------------------
+def png_size(path: Path) -> tuple[int, int]:
+    """Width and height [px] of a PNG, from its IHDR chunk."""
+    header = path.read_bytes()[16:24]
+    return int.from_bytes(header[:4], "big"), int.from_bytes(header[4:], "big")
+
+
+def test_the_figures_are_drawn_at_the_sizes_of_a_report_page(tmp_path, saved):
+    """Each figure at the module's sizes, not matplotlib's defaults (which are larger fonts
+    and markers, 100 dpi): the PNG at DPI of its size in inches, the panels, fonts and
+    markers as report.py names them."""
+    one_key = load(tmp_path, controllers=["pid", "mrac"], vary={"camera.delay": DELAYS},
+                   metrics=["max_abs_psi_deg"])  # fmt: skip
+    figure = plot(tmp_path, one_key, records_of(one_key, MARGINS), saved)[
+        "metrics_vs_camera.delay.png"
+    ]
+    (png,) = tmp_path.glob("report-*/metrics_vs_camera.delay.png")
+    width, height = figure.get_size_inches()
+    assert (width, height) == (report.WIDTH, 2 * report.PANEL_HEIGHT)
+    assert png_size(png) == (round(width * report.DPI), round(height * report.DPI))
+    top, panel = figure.axes
+    assert {t.get_fontsize() for t in top.get_legend().get_texts()} == {report.LEGEND_PT}
+    assert panel.yaxis.label.get_fontsize() == report.METRIC_PT
+    assert {line.get_markersize() for line in top.get_lines()} == {report.LINE_MARKER}
+    case_markers = [line for line in panel.get_lines() if line.get_linestyle() == "None"]
+    assert {line.get_markersize() for line in case_markers} == {report.CASE_MARKER}
+
+    grid = load(tmp_path, controllers=list(GRID), vary={"camera.delay": [0.0, 0.01],
+                "plant.l": [0.4, 0.5]})  # fmt: skip
+    outcomes = {(c, *p): (s, {}) for c, statuses in GRID.items() for p, s in statuses.items()}
+    figure = plot(tmp_path, grid, records_of(grid, outcomes), saved)["balance_map.png"]
+    assert tuple(figure.get_size_inches()) == (2 * report.MAP_PANEL[0], 2 * report.MAP_PANEL[1])
+    for axis in figure.axes[:3]:
+        assert axis.title.get_fontsize() == report.MAP_TITLE_PT
+        assert {t.get_fontsize() for t in axis.get_legend().get_texts()} == {report.MAP_LEGEND_PT}
+        assert {float(s) for c in axis.collections for s in c.get_sizes()} == {
+            report.MAP_MARKER_AREA
+        }
+
+    sampled = load(tmp_path, controllers=["pid"], metrics=["max_abs_psi_deg"],
+                   sample={"n": 2, "seed": 3, "plant.l": {"uniform": [0.4, 0.6]}})  # fmt: skip
+    outcomes = {(case.controller, *case.values.values()): ("ok", {"max_abs_psi_deg": 1.0})
+                for case in sampled.cases}  # fmt: skip
+    figures = plot(tmp_path, sampled, records_of(sampled, outcomes), saved)
+    (bars,) = figures["success_rate.png"].axes
+    assert {text.get_fontsize() for text in bars.texts} == {report.BAR_LABEL_PT}
+    (box,) = figures["distributions.png"].axes
+    assert box.yaxis.label.get_fontsize() == report.METRIC_PT
