@@ -533,6 +533,7 @@ def test_a_study_writes_itself_its_summary_and_its_plots(tmp_path, monkeypatch):
     path = write_study(
         tmp_path, {"scenario": base_scenario(tmp_path), "vary": {"camera.delay": DELAYS}}
     )
+    path.write_text(f"# the delay margin, as the user wrote it\n{path.read_text()}")
     study = spec.load_study(path)
     engine = Engine(REPLIES)
     monkeypatch.setattr(sweep, "execute", engine)
@@ -553,6 +554,7 @@ def test_a_study_writes_itself_its_summary_and_its_plots(tmp_path, monkeypatch):
     assert summary[0]["median rms_psi_window_deg"] == "0.375"
     assert "state_feedback" in result.summary and "50" in result.summary
     assert "4/4 done, 1 fell, 1 failed" in stream.getvalue()
+    assert stream.getvalue().startswith(f"{study.name} [")  # the study's name leads the line
     unnamed = spec.load_study(
         {"scenario": base_scenario(tmp_path), "vary": {"camera.delay": [0.0]}}
     )
