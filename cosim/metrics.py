@@ -405,7 +405,8 @@ def comparison_metrics(
     -------
     dict
         ``overshoot_<angle>_deg``: largest excursion past zero opposite to the initial
-        angle; ``settling_<signal>_s``: last time outside the band (2 % of the initial
+        angle (below zero from an initial angle of 0, as from a positive one);
+        ``settling_<signal>_s``: last time outside the band (2 % of the initial
         angle, 1 mm for the cart); ``max_abs_x_mm``, ``max_abs_y_mm``; peak voltages; RMS
         tracking errors (whole run and from ``window_start``).
     """

@@ -136,6 +136,18 @@ def test_a_signal_outside_its_band_at_the_end_has_no_settling_time():
     assert comparison_metrics(columns, window_start=3.0)["overshoot_psi_deg"] == 0.0
 
 
+def test_from_an_initial_angle_of_zero_the_overshoot_is_below_zero():
+    """As documented: an angle that starts at exactly 0 overshoots as a positive one does
+    (up 0.3 deg first, then down to -0.2 deg: 0.2 deg)."""
+    columns = known_step_response()
+    time = columns["time"]
+    columns["plant.psi"] = (
+        np.interp(time, [0.0, 1.0, 2.0, 3.0, 6.0], [0.0, 0.3, -0.2, 0.0, 0.0]) * DEG
+    )
+    table = comparison_metrics(columns, window_start=3.0)
+    assert table["overshoot_psi_deg"] == pytest.approx(0.2)
+
+
 # -- the plots hold the recorded columns -------------------------------------------------------
 def test_plots_draw_the_runs_columns_in_the_thesis_views(tmp_path, monkeypatch):
     matplotlib.use("Agg")
