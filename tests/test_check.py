@@ -45,14 +45,17 @@ def shipped(fmu_dir) -> dict[str, Path]:
     return build_all(fmu_dir)
 
 
-def test_check_passes_on_every_fmu_we_ship(shipped, capsys):
+def test_check_passes_on_every_fmu_we_ship(shipped, fmu_dir, capsys):
+    """Every FMU of the folder, ours among them; the folder also holds the FMUs of the laws
+    that runs (and tests, in any order) built there, and check takes them too."""
     assert set(shipped) == set(FMUS)  # plant, camera, reference, every registered controller
+    in_folder = len(list(fmu_dir.glob("*.fmu")))
     assert main(["check"]) == 0
     table = capsys.readouterr().out
     for identifier in shipped:
         row = next(line for line in table.splitlines() if line.startswith(f"{identifier}.fmu"))
         assert row.split()[1:] == ["ok"] * len(CHECKS), row
-    assert f"{len(shipped)} of {len(shipped)} FMUs passed every check" in table
+    assert f"{in_folder} of {in_folder} FMUs passed every check" in table
 
 
 def test_an_output_missing_from_initial_unknowns_fails_fmpy(shipped, tmp_path, capsys):
