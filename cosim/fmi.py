@@ -435,11 +435,16 @@ class FmuInstance(_FmuCalls):
         """The ctypes element type of ``variable``'s values."""
         return _FMI2_ACCESS[variable.type][2]
 
-    def reader(self, fmi_type: str, references: ctypes.Array, values: ctypes.Array, calls):
+    def reader(
+        self, fmi_type: str, references: ctypes.Array, values: ctypes.Array, calls,
+        after: float = 0.0,
+    ):  # fmt: skip
         """``read(t)``: the variables ``references`` of ``fmi_type`` into ``values``.
 
         Each call notes itself in ``calls`` (a :class:`pendulum3d.cosim.watchdog.CallRecord`)
-        first, so that the watchdog can say where a run is stuck.
+        first, so that the watchdog can say where a run is stuck.  The values are those
+        of the instant ``t + after`` [s] (a fast instance reads at ``t`` after its step
+        from ``t``), which a failed call names.
         """
         get_name, name = _FMI2_ACCESS[fmi_type][0], self.name
         get = self.bound_call(BOUND_GET_REAL, references, values) if fmi_type == "Real" else None
@@ -454,7 +459,7 @@ class FmuInstance(_FmuCalls):
             calls.call = label
             status = get()
             if status > FMI2_WARNING:
-                raise FmuError(name, get_name, status, t)
+                raise FmuError(name, get_name, status, t + after)
 
         return read
 
@@ -680,9 +685,12 @@ class Fmu3Instance(_FmuCalls):
     def _call_name(direction: str, fmi_type: str) -> str:
         return f"fmi3{direction}{'Int64' if fmi_type == 'Enumeration' else fmi_type}"
 
-    def reader(self, fmi_type: str, references: ctypes.Array, values: ctypes.Array, calls):
+    def reader(
+        self, fmi_type: str, references: ctypes.Array, values: ctypes.Array, calls,
+        after: float = 0.0,
+    ):  # fmt: skip
         """``read(t)``: the variables ``references`` of ``fmi_type`` into ``values``, the
-        call noted in ``calls`` first."""
+        call noted in ``calls`` first; a failed call names the instant ``t + after``."""
         call = self._call_name("Get", fmi_type)
         get, component, name = self._function(call), self.component_pointer, self.name
         size = ctypes.c_size_t(len(references))
@@ -692,7 +700,7 @@ class Fmu3Instance(_FmuCalls):
             calls.call = label
             status = get(component, references, size, values, size)
             if status > FMI2_WARNING:
-                raise FmuError(name, call, status, t)
+                raise FmuError(name, call, status, t + after)
 
         return read
 

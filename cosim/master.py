@@ -348,8 +348,10 @@ class _Instance:
         if self.sampled:
             self.publish = self._with_typed(self._reader(0, n_fast), typed_read)
             self.read_unconnected = None
-        else:
-            self.publish = self._with_typed(self._reader(0, n_connected), typed_read)
+        else:  # publish(t) follows the step from t: the values are those of t + step
+            self.publish = self._with_typed(
+                self._reader(0, n_connected, step), self._typed_reader(step)
+            )
             has_more = n_connected < n_fast
             self.read_unconnected = self._reader(n_connected, n_fast) if has_more else None
         self._read_everything = self._with_typed(self._reader(0, n_fast), typed_read)
@@ -385,10 +387,11 @@ class _Instance:
             arrays.append((fmi_type, members, references, (element * len(members))(), positions))
         return arrays
 
-    def _typed_reader(self):
+    def _typed_reader(self, after: float = 0.0):
         """``read(t)`` of the outputs of other kinds, mirrored into ``out_values``; None
         when there are none (our FMUs).  String values are copied out of the FMU's memory
-        at once (FMI: valid until the next call), into the arrays the slots name."""
+        at once (FMI: valid until the next call), into the arrays the slots name.  The
+        values are those of ``t + after`` [s] (:meth:`FmuInstance.reader`)."""
         if not self.typed_outputs:
             return None
         out_values = self.out_values
@@ -396,10 +399,11 @@ class _Instance:
         for fmi_type, _, references, values, positions in self.typed_outputs:
             if positions is None:
                 raw = (type(values)._type_ * len(values))()
-                parts.append((self.fmu.reader(fmi_type, references, raw, self.calls), raw, ()))
+                read = self.fmu.reader(fmi_type, references, raw, self.calls, after)
+                parts.append((read, raw, ()))
                 texts.append((raw, values, range(len(values))))
             else:
-                read = self.fmu.reader(fmi_type, references, values, self.calls)
+                read = self.fmu.reader(fmi_type, references, values, self.calls, after)
                 parts.append((read, values, tuple(enumerate(positions))))
 
         def read_typed(t):
@@ -431,8 +435,9 @@ class _Instance:
 
     # The calls below are closures over ready ctypes arguments and local names: they run
     # up to four times per instance and macro step, where attribute lookups would add up.
-    def _reader(self, first: int, last: int):
-        """``read(t)``: Real outputs ``first:last`` of ``output_order`` into ``out_values``."""
+    def _reader(self, first: int, last: int, after: float = 0.0):
+        """``read(t)``: Real outputs ``first:last`` of ``output_order`` into ``out_values``,
+        the values of ``t + after`` [s]."""
         all_references = reference_array([self.fmu.value_reference(n) for n in self.output_order])
         references = (ReferenceArray * (last - first)).from_buffer_copy(
             all_references, first * ctypes.sizeof(ReferenceArray)
@@ -440,7 +445,7 @@ class _Instance:
         values = (RealArray * (last - first)).from_buffer(
             self.out_values, first * ctypes.sizeof(RealArray)
         )
-        return self.fmu.reader(self._fast_type(), references, values, self.calls)
+        return self.fmu.reader(self._fast_type(), references, values, self.calls, after)
 
     def copier(self):
         """``copy_inputs()`` following the complete ``copy_plan`` (and ``typed_plan``)."""

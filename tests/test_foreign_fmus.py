@@ -22,8 +22,9 @@ import yaml
 from fmpy import simulate_fmu
 
 from pendulum3d.cosim.cli import main
-from pendulum3d.cosim.fmi import UnsupportedFmuError, check_supported
+from pendulum3d.cosim.fmi import FmuError, UnsupportedFmuError, check_supported
 from pendulum3d.cosim.fmu_archive import read_description
+from pendulum3d.cosim.master import InstanceSpec, Master
 from pendulum3d.cosim.results import read_mat
 from pendulum3d.cosim.watchdog import EXIT_TIMEOUT
 
@@ -318,6 +319,51 @@ def test_a_requested_end_in_the_pendulum_loop_keeps_its_metrics(c_fmus, fmu_dir,
     assert metrics["max_abs_psi_deg"] > 0.0
     rows = list(csv.reader(open(tmp_path / "out" / "results.csv")))  # noqa: SIM115
     assert float(rows[-1][0]) == pytest.approx(0.25)
+
+
+# -- a get that fails names the instant of the values it could not give ----------------------
+#: CUnreadable's outputs (value reference, FMI 2.0 and FMI 3.0 get).
+UNREADABLE = {"y": (0, "fmi2GetReal", "fmi3GetFloat64"),
+              "ticks": (1, "fmi2GetInteger", "fmi3GetInt32"),
+              "label": (4, "fmi2GetString", "fmi3GetString")}  # fmt: skip
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+@pytest.mark.parametrize("period", [None, 0.2], ids=["fast", "sampled"])
+@pytest.mark.parametrize("output", UNREADABLE)
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_a_get_that_fails_names_the_instant_of_its_values(c_fmus, version, output, period,
+                                                          algorithm):  # fmt: skip
+    """The clock's output cannot be read from t = 0.5 s on: the run stops at the get after
+    the step to 0.6 s, whether the instance is fast (read after its step from 0.4 s) or
+    sampled (its values of 0.6 s published at 0.6 s), its Real, Integer or String output
+    (the Real one read as connected to the caller); the rows up to 0.4 s are kept."""
+    reference, *calls = UNREADABLE[output]
+    clock = c_fmus[_identifier("CUnreadable", version)]
+    start = {"refused": reference, "from": 0.5}
+
+    def run():
+        return Master(
+            [InstanceSpec("clock", clock, start, period)], [], 0.2 if period is None else 0.1,
+            algorithm, output_interval=0.2, external=["clock.y"],
+        ).run(1.0)  # fmt: skip
+
+    result = run()
+    call = calls[version == "3.0"]
+    status = "fmi2Error" if version == "2.0" else "fmi3Error"
+    assert result.stop.kind == "fmu_error"
+    assert result.stop.time == pytest.approx(0.6, abs=1e-12)
+    assert result.stop.message == (
+        f"clock: {call} returned {status} at t = 0.6 s: value reference {reference} cannot "
+        "be read at t = 0.6 s"
+    )
+    np.testing.assert_allclose(result.columns["time"], [0.0, 0.2, 0.4], rtol=0, atol=1e-12)
+    assert result.columns["clock.ticks"].tolist() == [0, 1, 2]
+    assert result.columns["clock.label"].tolist() == ["tick 0", "tick 1", "tick 2"]
+
+    start["from"] = 0.0  # at the first read, after initialisation: an error, no run
+    with pytest.raises(FmuError, match=f"^clock: {call} returned {status} at t = 0 s$"):
+        run()
 
 
 # -- refusals: the real reason and the FMU's path ------------------------------------------

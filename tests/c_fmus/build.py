@@ -7,7 +7,8 @@ variants of a model declare the same variables (or, for ``CTypes``, every scalar
 each version).  These FMUs are not made by this package: other model identifiers and
 variable names, variables of every type, declared output dependencies, default
 experiments (start times other than 0, steps of 0.1 to 1 s), a file in ``resources/``,
-a model that asks to end the simulation.
+a model that asks to end the simulation, one whose get of an output fails from a given
+time on.
 """
 
 from __future__ import annotations
@@ -210,6 +211,17 @@ MODELS = {
             Var("bounces", 6, "Integer", "output"),
         ),
         experiment=(0.0, 3.0, 0.1),
+    ),
+    "CUnreadable": CModel(
+        "unreadable.c",
+        (
+            Var("y", 0, "Real", "output", unit="s"),
+            Var("ticks", 1, "Integer", "output"),
+            Var("refused", 2, "Integer", "parameter", -1),
+            Var("from", 3, "Real", "parameter", 0.0, "s"),
+            Var("label", 4, "String", "output"),
+        ),
+        experiment=(0.0, 1.0, 0.2),
     ),
     "CSleep": CModel(
         "sleep.c",

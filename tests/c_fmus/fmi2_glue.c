@@ -83,6 +83,17 @@ static fmi2Status out_of_range(fmi2Component c, fmi2ValueReference vr, int limit
     return fmi2Error;
 }
 
+/* A get of a variable the model marked unreadable fails with fmi2Error, logged. */
+static fmi2Status readable(fmi2Component c, fmi2ValueReference vr) {
+    Instance *instance = instance_of(c);
+    if (!instance->model.unreadable[vr]) return fmi2OK;
+    instance->callbacks.logger(instance->callbacks.componentEnvironment, instance->name,
+                               fmi2Error, "logStatusError",
+                               "value reference %u cannot be read at t = %g s", vr,
+                               instance->model.time);
+    return fmi2Error;
+}
+
 #define ACCESSORS(Type, ctype, field, limit)                                                 \
     fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[], size_t n,      \
                              ctype value[]) {                                               \
@@ -90,6 +101,7 @@ static fmi2Status out_of_range(fmi2Component c, fmi2ValueReference vr, int limit
         model_outputs(m);                                                                   \
         for (size_t i = 0; i < n; i++) {                                                    \
             if (out_of_range(c, vr[i], limit) != fmi2OK) return fmi2Error;                  \
+            if (readable(c, vr[i]) != fmi2OK) return fmi2Error;                             \
             value[i] = m->field[vr[i]];                                                     \
         }                                                                                   \
         return fmi2OK;                                                                      \
@@ -114,6 +126,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     model_outputs(m);
     for (size_t i = 0; i < n; i++) {
         if (out_of_range(c, vr[i], N_VARIABLES) != fmi2OK) return fmi2Error;
+        if (readable(c, vr[i]) != fmi2OK) return fmi2Error;
         value[i] = m->string[vr[i]];
     }
     return fmi2OK;

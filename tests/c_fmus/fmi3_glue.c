@@ -1,5 +1,6 @@
 /* FMI 3.0 co-simulation glue for the test models (model.h): one Model per instance.
  * Every scalar type but Binary and Clock; fixed steps; no events, clocks or arrays. */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -80,6 +81,19 @@ static fmi3Status check(fmi3Instance c, fmi3ValueReference vr) {
     return fmi3Error;
 }
 
+/* A get of a variable the model marked unreadable fails with fmi3Error, logged. */
+static fmi3Status readable(fmi3Instance c, fmi3ValueReference vr) {
+    Instance *instance = instance_of(c);
+    if (!instance->model.unreadable[vr]) return fmi3OK;
+    if (instance->log != NULL) {
+        char message[96];
+        snprintf(message, sizeof message, "value reference %u cannot be read at t = %g s", vr,
+                 instance->model.time);
+        instance->log(instance->environment, fmi3Error, "logStatusError", message);
+    }
+    return fmi3Error;
+}
+
 #define ACCESSORS(Type, ctype, field)                                                       \
     fmi3Status fmi3Get##Type(fmi3Instance c, const fmi3ValueReference vr[], size_t n,       \
                              ctype value[], size_t n_values) {                              \
@@ -88,6 +102,7 @@ static fmi3Status check(fmi3Instance c, fmi3ValueReference vr) {
         model_outputs(m);                                                                   \
         for (size_t i = 0; i < n; i++) {                                                    \
             if (check(c, vr[i]) != fmi3OK) return fmi3Error;                                \
+            if (readable(c, vr[i]) != fmi3OK) return fmi3Error;                             \
             value[i] = (ctype)m->field[vr[i]];                                              \
         }                                                                                   \
         return fmi3OK;                                                                      \
@@ -122,6 +137,7 @@ fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], size_t n
     model_outputs(m);
     for (size_t i = 0; i < n; i++) {
         if (check(c, vr[i]) != fmi3OK) return fmi3Error;
+        if (readable(c, vr[i]) != fmi3OK) return fmi3Error;
         value[i] = m->string[vr[i]];
     }
     return fmi3OK;

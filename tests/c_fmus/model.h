@@ -22,6 +22,7 @@ typedef struct {
     unsigned long long uwide[N_VARIABLES]; /* FMI 3.0 UInt64 */
     char string[N_VARIABLES][STRING_SIZE]; /* String (longer values are cut) */
     char resources[RESOURCES_SIZE]; /* the FMU's resources/ folder, ending in '/' */
+    unsigned char unreadable[N_VARIABLES]; /* set by a model: a get of it fails (logged) */
     double time;
     int steps;
 } Model;
