@@ -230,7 +230,11 @@ def condensed_qp(
 
 
 def solve_box_qp(
-    H: np.ndarray, f: np.ndarray, bound: float, start: np.ndarray | None = None
+    H: np.ndarray,
+    f: np.ndarray,
+    bound: float,
+    start: np.ndarray | None = None,
+    iterations: int | None = None,
 ) -> np.ndarray:
     """``argmin 1/2 U' H U + f' U`` subject to ``-bound <= U_j <= bound`` (primal active set).
 
@@ -249,20 +253,24 @@ def solve_box_qp(
         ``> 0``.
     start : ndarray, shape (n,), optional
         A warm start, e.g. the previous solution shifted by one period.
+    iterations : int, optional
+        At most this many iterations (default ``10 n``; without degeneracy the method
+        ends in finitely many, far fewer in practice), e.g. a real-time budget.
 
     Returns
     -------
     ndarray, shape (n,)
-        The minimiser; every iterate is feasible, so after ``10 n`` iterations (never
-        reached in the tests; the method terminates finitely without degeneracy) the last
-        one is returned.
+        The minimiser, or the last iterate when the iterations run out: every iterate lies
+        in the box and costs no more than the one before (a step towards the minimiser
+        over the free entries, of a convex cost), so a cut-short solve still gives
+        admissible voltages no worse than its start.
     """
     n = f.shape[0]
     U = np.linalg.solve(H, -f) if start is None else np.array(start, dtype=float)
     np.clip(U, -bound, bound, out=U)
     side = np.where(U >= bound, 1.0, np.where(U <= -bound, -1.0, 0.0))  # fixed at +-bound
     tolerance = 1e-12 * (1.0 + float(np.abs(f).max()) + float(np.abs(H).max()) * bound)
-    for _ in range(10 * n):
+    for _ in range(10 * n if iterations is None else iterations):
         free = side == 0.0
         target = U.copy()
         if free.any():

@@ -225,6 +225,35 @@ def test_box_qp_is_the_bounded_least_squares_on_random_instances(seed):
         assert_kkt(H, f, bound, U)
 
 
+def test_a_box_qp_cut_short_is_feasible_and_no_worse_than_its_start():
+    """Each iterate of the active-set method lies in the box and costs no more than the one
+    before, and the last one is the minimiser: what a real-time budget of iterations
+    relies on."""
+    rng = np.random.default_rng(6)
+    n = 12
+    M = rng.standard_normal((n + 3, n))
+    H = M.T @ M + 0.1 * np.eye(n)
+    f = 30.0 * rng.standard_normal(n)  # 7 of 12 bounds active at the minimiser
+    bound = 1.0
+
+    def cost(U):
+        return 0.5 * U @ H @ U + f @ U
+
+    exact = solve_box_qp(H, f, bound)
+    start = np.zeros(n)  # a warm start inside the box: every entry free
+    costs = [cost(start)]
+    for k in range(1, 10 * n):
+        U = solve_box_qp(H, f, bound, start, iterations=k)
+        assert np.abs(U).max() <= bound, k
+        costs.append(cost(U))
+        if np.array_equal(U, exact):
+            break
+    assert np.array_equal(U, exact) and k >= 8  # 7 steps to a bound (here 2 releases too)
+    assert np.all(np.diff(costs) <= 1e-12 * np.abs(costs).max()), costs
+    assert costs[-1] < costs[0] - 1.0  # the steps lower the cost by more than round-off
+    np.testing.assert_array_equal(solve_box_qp(H, f, bound, start, iterations=0), start)
+
+
 # -- closed loops ---------------------------------------------------------------------------
 
 
