@@ -31,6 +31,13 @@ class Hold:
 """
 
 
+@pytest.fixture(scope="module")
+def law_fmu_dir(tmp_path_factory) -> Path:
+    """Where the studies of laws build their FMUs: a law's FMU is named by its file's path
+    (a new temporary one each run), so the package's fmus/ would gain one per run."""
+    return tmp_path_factory.mktemp("fmus")
+
+
 def written_base(folder: Path, drop=("name",), **sections) -> tuple[Path, dict]:
     """The fast base scenario of tests/test_sweep.py without the keys ``drop`` and with
     ``sections`` in place of its own, written into ``folder``; and its document."""
@@ -212,9 +219,9 @@ def test_a_long_range_is_not_refused_for_the_rounding_of_its_steps():
 
 # -- the base scenario ---------------------------------------------------------------------------
 def test_a_dict_study_finds_its_base_in_base_dir_else_the_working_folder(
-    tmp_path, monkeypatch, fmu_dir
+    tmp_path, monkeypatch, law_fmu_dir
 ):
-    monkeypatch.setenv("COSIM_FMU_DIR", str(fmu_dir))  # not fmus/ of the working folder
+    monkeypatch.setenv("COSIM_FMU_DIR", str(law_fmu_dir))  # not fmus/ of the working folder
     (tmp_path / "given").mkdir()
     (tmp_path / "cwd").mkdir()
     base_scenario(tmp_path / "given", stop_time=2.0)
@@ -246,10 +253,13 @@ def test_a_shipped_scenario_is_found_by_its_name(tmp_path, monkeypatch, fmu_dir)
     assert refusal(path) == "nowhere.yaml: no such file"
 
 
-def test_the_fmus_and_law_of_the_base_are_found_beside_the_base(tmp_path, fmu_dir):
+def test_the_fmus_and_law_of_the_base_are_found_beside_the_base(
+    tmp_path, monkeypatch, fmu_dir, law_fmu_dir
+):
     """A relative ``fmu`` or ``law`` of the base scenario is relative to the base's folder
     (whichever folder the study is in); an absolute one is kept; the cases' documents hold
     them absolute, so that ``cosim run`` on one runs the same."""
+    monkeypatch.setenv("COSIM_FMU_DIR", str(law_fmu_dir))
     models = tmp_path / "models"
     (models / "laws").mkdir(parents=True)
     (models / "laws" / "hold.py").write_text(HOLD)
@@ -267,9 +277,10 @@ def test_the_fmus_and_law_of_the_base_are_found_beside_the_base(tmp_path, fmu_di
 
 
 # -- the controllers -----------------------------------------------------------------------------
-def test_a_law_among_the_controllers_is_found_beside_the_study(tmp_path):
+def test_a_law_among_the_controllers_is_found_beside_the_study(tmp_path, monkeypatch, law_fmu_dir):
     """It replaces the base's controller section; a built-in id keeps the section's keys
     (a base without a controller section gets one)."""
+    monkeypatch.setenv("COSIM_FMU_DIR", str(law_fmu_dir))
     (tmp_path / "laws").mkdir()
     (tmp_path / "laws" / "hold.py").write_text(HOLD)
     (tmp_path / "models").mkdir()
