@@ -228,7 +228,8 @@ def test_box_qp_is_the_bounded_least_squares_on_random_instances(seed):
 def test_a_box_qp_cut_short_is_feasible_and_no_worse_than_its_start():
     """Each iterate of the active-set method lies in the box and costs no more than the one
     before, and the last one is the minimiser: what a real-time budget of iterations
-    relies on."""
+    relies on. Zero iterations give the start: the one given, else the unconstrained
+    minimiser clipped to the box."""
     rng = np.random.default_rng(6)
     n = 12
     M = rng.standard_normal((n + 3, n))
@@ -240,18 +241,22 @@ def test_a_box_qp_cut_short_is_feasible_and_no_worse_than_its_start():
         return 0.5 * U @ H @ U + f @ U
 
     exact = solve_box_qp(H, f, bound)
-    start = np.zeros(n)  # a warm start inside the box: every entry free
-    costs = [cost(start)]
-    for k in range(1, 10 * n):
-        U = solve_box_qp(H, f, bound, start, iterations=k)
-        assert np.abs(U).max() <= bound, k
-        costs.append(cost(U))
-        if np.array_equal(U, exact):
-            break
-    assert np.array_equal(U, exact) and k >= 8  # 7 steps to a bound (here 2 releases too)
-    assert np.all(np.diff(costs) <= 1e-12 * np.abs(costs).max()), costs
-    assert costs[-1] < costs[0] - 1.0  # the steps lower the cost by more than round-off
-    np.testing.assert_array_equal(solve_box_qp(H, f, bound, start, iterations=0), start)
+    clipped = np.clip(np.linalg.solve(H, -f), -bound, bound)
+    counts = []
+    for start, first in ((np.zeros(n), np.zeros(n)), (None, clipped)):  # inside; the default
+        np.testing.assert_array_equal(solve_box_qp(H, f, bound, start, iterations=0), first)
+        costs = [cost(first)]
+        for k in range(1, 10 * n):
+            U = solve_box_qp(H, f, bound, start, iterations=k)
+            assert np.abs(U).max() <= bound, k
+            costs.append(cost(U))
+            if np.array_equal(U, exact):
+                break
+        assert np.array_equal(U, exact)
+        assert np.all(np.diff(costs) <= 1e-12 * np.abs(costs).max()), costs
+        assert costs[-1] < costs[0] - 1.0  # the steps lower the cost by more than round-off
+        counts.append(k)
+    assert counts[0] >= 8  # from inside the box: 7 steps to a bound (here 2 releases too)
 
 
 # -- closed loops ---------------------------------------------------------------------------
