@@ -496,6 +496,7 @@ def test_extrapolated_angular_velocity_is_bounded_by_omega_max():
     assert circle_frames(ReferenceExtrapolation(PERIOD, omega_max=3.0), 20.0)[0] == 3.0
     assert circle_frames(ReferenceExtrapolation(PERIOD, omega_max=3.0), 2.0)[0] == 2.0
     assert circle_frames(ReferenceExtrapolation(PERIOD, omega_max=0.5), 2.0)[0] == 0.5
+    assert circle_frames(ReferenceExtrapolation(PERIOD, omega_max=0.0), 2.0)[0] == 0.0  # a ramp
     # A bound beyond the frames' Nyquist rate pi / T bounds nothing the frames can show:
     # 300 rad/s turns the circle by 2.4 rad per frame.
     omega = circle_frames(ReferenceExtrapolation(PERIOD, omega_max=1e3), 300.0)[0]
@@ -654,6 +655,29 @@ def test_law_accepts_only_the_camera_it_predicts_over():
         with pytest.raises(ValueError, match=message):
             law.compensate_delay(delay, period)
     make_law(design_mpc(delay_frames=2)).compensate_delay(0.016, 0.008)
+
+
+def test_the_law_gives_each_axis_its_weight_and_the_plants_gravity_and_bounds():
+    """R_diag[0] weighs the x axis's voltage and R_diag[1] the y axis's, the plant's g is
+    in both axes' models, acceleration_max bounds the reference extrapolation: each option
+    changes the voltages of what it names, and only those."""
+    rng = np.random.default_rng(5)
+    inputs = rng.uniform(-1e-3, 1e-3, (12, 6))  # the reference jumps: its acceleration bound acts
+
+    def voltages(**options) -> np.ndarray:
+        law = make_law(**options)
+        return np.array([law.step(*row, PERIOD) for row in inputs])  # one frame per call
+
+    R_x, R_y = DESIGN["R_diag"]
+    mixed, same_x, same_y = (voltages(R_diag=R) for R in ([R_x, 4 * R_y], [R_x] * 2, [4 * R_y] * 2))
+    np.testing.assert_array_equal(mixed[:, 0], same_x[:, 0])
+    np.testing.assert_array_equal(mixed[:, 1], same_y[:, 1])
+    assert not np.array_equal(same_x[:, 0], same_y[:, 0])  # the weight matters
+    default = voltages()
+    for options in ({"plant": NominalPlant(g=9.0)}, {"acceleration_max": 0.0}):
+        changed = voltages(**options)
+        assert not np.array_equal(changed[:, 0], default[:, 0]), options
+        assert not np.array_equal(changed[:, 1], default[:, 1]), options
 
 
 def test_voltage_is_optimised_once_per_frame_and_held_between_frames():
