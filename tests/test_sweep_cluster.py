@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -29,35 +29,47 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 def _start(*arguments, log) -> subprocess.Popen:
-    """A ``dask`` process (ended with its children after the test by ``processes``)."""
+    """A ``dask`` process, ended with its children by :func:`cluster`."""
     return subprocess.Popen(["dask", *arguments], stdout=log, stderr=subprocess.STDOUT)
 
 
 @pytest.fixture
 def cluster(tmp_path):
-    """A scheduler and two single-threaded workers on localhost, on free ports; the
-    ``processes`` fixture ends them and their children after the test."""
-    address = f"tcp://127.0.0.1:{free_port()}"
+    """A scheduler and two single-threaded workers on localhost, ended with their children
+    after the test (a Dask process sets its title over its environment, where the
+    ``processes`` fixture looks for the test's tag).  The scheduler binds a port of the
+    system's choosing and writes it to its scheduler file: a port probed free beforehand
+    can be taken by another process before the scheduler binds it, and a client would then
+    wait on whatever listens there."""
+    scheduler_file = tmp_path / "scheduler.json"
     log = open(tmp_path / "dask.log", "w")  # noqa: SIM115 (closed below)
-    _start(
-        "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
-        "--dashboard-address", f"127.0.0.1:{free_port()}", log=log,
-    )  # fmt: skip
-    worker = ["worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"]
-    workers = [_start(*worker, "--name", f"w{i}", log=log) for i in range(2)]
-    from distributed import Client
+    started = [
+        _start(
+            "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+            "--scheduler-file", str(scheduler_file), log=log,
+        )
+    ]  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120.0
+        while not scheduler_file.is_file() and started[0].poll() is None:
+            assert time.monotonic() < deadline, "the scheduler wrote no scheduler file in 120 s"
+            time.sleep(0.1)
+        assert started[0].poll() is None, (tmp_path / "dask.log").read_text()
+        address = json.loads(scheduler_file.read_text())["address"]
+        worker = ["worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"]
+        workers = [_start(*worker, "--name", f"w{i}", log=log) for i in range(2)]
+        started += workers
+        from distributed import Client
 
-    with Client(address, timeout=60) as client:
-        client.wait_for_workers(2, timeout=120)
-    yield address, workers
-    log.close()
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address, workers
+    finally:
+        for process in started:
+            if process.poll() is None:
+                kill_tree(process.pid)
+        log.close()
 
 
 def test_a_study_survives_a_killed_worker_and_equals_cosim_run(tmp_path, cluster):
