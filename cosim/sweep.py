@@ -225,12 +225,12 @@ class StudyProgress:
         self.done += 1
         self.failed += status in ("timeout", "error")
         self.fell += status == "fell"
-        fraction = self.done / self.total if self.total else 1.0
+        fraction = self.done / self.total  # called once per case: total >= done >= 1
         if not self.tty and fraction < self._next_line - 1e-12 and self.done < self.total:
             return
         self._next_line = math.floor(fraction * 10 + 1e-9) / 10 + 0.1
         elapsed = time.perf_counter() - self.started
-        remaining = elapsed * (1.0 - fraction) / fraction if fraction > 0 else math.inf
+        remaining = elapsed * (1.0 - fraction) / fraction
         width = 30
         filled = int(width * fraction)
         line = (

@@ -555,14 +555,20 @@ def test_a_study_writes_itself_its_summary_and_its_plots(tmp_path, monkeypatch):
     assert "state_feedback" in result.summary and "50" in result.summary
     assert "4/4 done, 1 fell, 1 failed" in stream.getvalue()
     assert stream.getvalue().startswith(f"{study.name} [")  # the study's name leads the line
+    assert result.study is study and result.ran == 4
     unnamed = spec.load_study(
-        {"scenario": base_scenario(tmp_path), "vary": {"camera.delay": [0.0]}}
+        {"vary": {"camera.delay": [0.0]}, "scenario": base_scenario(tmp_path)}
     )
     monkeypatch.setattr(sweep, "execute", Engine(REPLIES))
     monkeypatch.chdir(tmp_path)
+    drawn = stream.getvalue()
     sweep.run_study(unnamed, progress=False, plot=False)
-    written = yaml.safe_load((tmp_path / "results" / "study-study" / "study.yaml").read_text())
-    assert written == unnamed.document
+    assert stream.getvalue() == drawn  # no progress line
+    out = tmp_path / "results" / "study-study"
+    assert list(out.glob("*.png")) == []
+    written = (out / "study.yaml").read_text()
+    assert yaml.safe_load(written) == unnamed.document
+    assert written.startswith("vary:")  # the study as given, in its order
 
 
 class Terminal(io.StringIO):
@@ -610,6 +616,14 @@ def test_progress_prints_each_tenth_off_a_terminal_and_redraws_on_one():
     silent = Terminal()
     sweep.StudyProgress(3, "m", stream=silent).close()  # nothing drawn, nothing to end
     assert silent.getvalue() == ""
+    stream = io.StringIO()
+    bar = sweep.StudyProgress(13, "m", stream=stream)
+    for _ in range(13):
+        bar("ok")
+    # a line at the first case past each tenth: 2/13 = 0.15 passes 0.1, 5/13 = 0.38 none
+    assert [int(line.split("] ")[1].split("/")[0]) for line in stream.getvalue().splitlines()] == [
+        2, 3, 4, 6, 7, 8, 10, 11, 12, 13
+    ]  # fmt: skip
 
 
 def test_a_record_holds_the_case_and_its_reply(tmp_path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -203,6 +204,34 @@ def test_a_row_cut_short_is_dropped_and_the_rest_kept(tmp_path):
     assert rows[1]["camera.delay"] == "0.002" and rows[1]["message"] == ""
     with pytest.raises(OutputError, match="not this study's"):
         CaseTable(tmp_path / "s", columns(["plant.l"], ["fell"]), resume=True)
+
+
+def _held_open(folder: Path) -> list[str]:
+    """The files under ``folder`` that this process holds open (Linux's /proc/self/fd)."""
+    held = []
+    for descriptor in Path("/proc/self/fd").iterdir():
+        try:
+            target = os.readlink(descriptor)
+        except OSError:  # the descriptor of this listing, closed meanwhile
+            continue
+        if target.startswith(f"{folder}{os.sep}"):
+            held.append(Path(target).name)
+    return sorted(held)
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="reads Linux's /proc/self/fd")
+@pytest.mark.parametrize("end", ["finish", "close"])
+def test_a_table_ended_holds_none_of_its_files_open(tmp_path, end):
+    """Finished, or closed as a study stopped by Ctrl-C leaves it: no file of the study
+    folder stays open (a notebook that runs study after study keeps no descriptor)."""
+    header = columns(["camera.delay"], ["fell", "max_abs_psi_deg"])
+    table = CaseTable(tmp_path / "s", header, resume=False)
+    table.append(_record("id0", 0, 0.0))
+    assert _held_open(tmp_path / "s") == [CSV, JSONL]
+    table.finish(["id0"]) if end == "finish" else table.close()
+    assert _held_open(tmp_path / "s") == []
+    table.close()  # a second close, as run_study's after finish: nothing left to close
+    assert [row["case_id"] for row in read_table(tmp_path / "s" / CSV)] == ["id0"]
 
 
 def test_a_folder_with_other_files_is_refused(tmp_path):

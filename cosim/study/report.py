@@ -101,7 +101,7 @@ def write_report(out: Path, study: Study, records: list[dict], plot: bool = True
     records = sorted(records, key=lambda r: r["index"])
     headers, rows = summary_rows(study, records)
     text = io.StringIO()
-    csv.writer(text).writerows([headers, *[["" if v is None else v for v in r] for r in rows]])
+    csv.writer(text).writerows([headers, *rows])  # None written as an empty field
     (out / "summary.csv").write_text(text.getvalue())
     shown = [[_fmt(v) for v in row] for row in rows]
     markdown = [f"| {' | '.join(headers)} |", "|" + "---|" * len(headers)]

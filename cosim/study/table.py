@@ -113,12 +113,12 @@ class CaseTable:
         self._writer = csv.writer(self._csv)
 
     def _read(self) -> dict[str, dict]:
-        """The records of the cases in both tables (a row cut short by a kill is dropped)."""
-        text = (self.folder / CSV).read_text()
-        lines = text.splitlines(keepends=True)
-        if lines and not lines[-1].endswith("\n"):
-            lines.pop()
-        rows = list(csv.reader(io.StringIO("".join(lines))))
+        """The records of the cases in both tables.
+
+        A case cut short by a kill is dropped: :meth:`append` writes its line of
+        cases.jsonl after its row of cases.csv, so that line is missing or has no end.
+        """
+        rows = list(csv.reader(io.StringIO((self.folder / CSV).read_text())))
         if not rows or rows[0] != self.header:
             raise OutputError(
                 f"{self.folder / CSV}: its columns are not this study's; choose another --out"
@@ -175,6 +175,6 @@ class CaseTable:
             os.replace(temporary, self.folder / name)
 
     def close(self) -> None:
-        for file in (getattr(self, "_csv", None), getattr(self, "_jsonl", None)):
-            if file is not None and not file.closed:
-                file.close()
+        """Close both tables (:meth:`append` has put each row on disk already)."""
+        self._csv.close()
+        self._jsonl.close()
