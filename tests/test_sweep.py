@@ -245,8 +245,12 @@ def test_a_folder_with_other_files_is_refused(tmp_path):
 METRICS = ["fell", "fall_time_s", "max_abs_psi_deg", "rms_psi_window_deg", "max_abs_V_x"]
 
 
-def test_rows_equal_cosim_run_and_a_hanging_fmu_times_out(tmp_path, hang_fmu, capsys):
-    """A local cluster of two workers; one controller whose doStep never returns."""
+def test_rows_equal_cosim_run_and_a_hanging_fmu_times_out(tmp_path, hang_fmu, capsys, monkeypatch):
+    """A local cluster of two workers; one controller whose doStep never returns. The
+    runners, each ended by SIGKILL (a timeout, the study's end), leave no temporary file."""
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setenv("TMPDIR", str(scratch))  # the workers' and their runners'
     (tmp_path / "Hang.fmu").write_bytes(hang_fmu.read_bytes())
     base_scenario(tmp_path, stop_time=1.0, controller={"fmu": "Hang.fmu"})
     path = write_study(
@@ -274,6 +278,10 @@ def test_rows_equal_cosim_run_and_a_hanging_fmu_times_out(tmp_path, hang_fmu, ca
     summary = read_table(out / "summary.csv")
     assert (summary[0]["fell"], summary[0]["timeout"], summary[0]["ok"]) == ("2", "2", "0")
     assert "timeout" in capsys.readouterr().out
+    # each runner's FMU extractions went to a folder of its own, removed: only the
+    # workers' FMU cache is left (and Dask's scratch space)
+    left = sorted(path.name for path in scratch.iterdir() if path.name != "dask-scratch-space")
+    assert left == [f"pendulum3d-sweep-{os.getuid()}"]
     assert_rows_equal_cosim_run(out, tmp_path, METRICS)
 
 

@@ -10,9 +10,11 @@ the worker's :class:`Runner` process run it, with the case's timeout.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
 import pickle
+import shutil
 import signal
 import subprocess
 import sys
@@ -111,11 +113,17 @@ class RunnerDiedError(Exception):
 
 
 class Runner:
-    """A :mod:`pendulum3d.cosim.study.runner` process serving cases over two pipes."""
+    """A :mod:`pendulum3d.cosim.study.runner` process serving cases over two pipes.
+
+    Its temporary files (its FMUs' extractions) go to a folder of its own, removed once it
+    has ended: a runner ends by SIGKILL (a case's timeout, a stopped study, its worker's
+    end), which leaves it no chance to remove them itself.
+    """
 
     def __init__(self):
         from multiprocessing.connection import Connection
 
+        self.scratch = tempfile.mkdtemp(prefix="pendulum3d-runner-")
         request_read, request_write = os.pipe()
         reply_read, reply_write = os.pipe()
         self.process = subprocess.Popen(
@@ -127,8 +135,9 @@ class Runner:
             start_new_session=True,  # the terminal's Ctrl-C is for the client, not a case
             # one case per core: OpenCV's own thread pool (the camera's image processing)
             # would compete with the other workers' cases (30 % longer cases on 2 workers)
-            env={**os.environ, "OPENCV_FOR_THREADS_NUM": "1"},
+            env={**os.environ, "OPENCV_FOR_THREADS_NUM": "1", "TMPDIR": self.scratch},
         )
+        _LIVE.add(self)
         os.close(request_read)
         os.close(reply_write)
         self.requests = Connection(request_write, readable=False)
@@ -167,8 +176,23 @@ class Runner:
         self.close()
 
     def close(self) -> None:
+        """Once the process has ended: its pipes closed, its folder removed."""
         self.requests.close()
         self.replies.close()
+        shutil.rmtree(self.scratch, ignore_errors=True)
+        _LIVE.discard(self)
+
+
+#: The runners of this process not yet ended: ended at its exit (:func:`_end_runners`).
+_LIVE: set[Runner] = set()
+
+
+@atexit.register
+def _end_runners() -> None:
+    """At the worker's exit: end its runners and remove their folders (their parent's end
+    would kill them, but leave their folders)."""
+    for runner in list(_LIVE):
+        runner.kill()
 
 
 #: Each worker thread's runner, started by its first case (one thread per worker process
