@@ -1339,8 +1339,14 @@ def test_a_local_cluster_has_one_single_threaded_worker_process_per_core(monkeyp
 
 def test_stopping_asks_every_worker_and_keeps_the_study_order():
     cases = {"k1": "first", "k2": "second", "k3": "third"}
-    client = SimpleNamespace(run=lambda function, keys: {"w1": ["k3"], "w2": ["k1"]})
-    assert sweep._stop_running(client, cases) == ["first", "third"]
+    asked = []
+
+    def run(function, keys):  # Client.run: the function on every worker, by address
+        asked.append((function, keys))
+        return {"w1": ["k3"], "w2": ["k1"]}
+
+    assert sweep._stop_running(SimpleNamespace(run=run), cases) == ["first", "third"]
+    assert asked == [(worker.stop_cases, ["k1", "k2", "k3"])]
 
     def gone(function, keys):
         raise OSError("the worker is gone")
