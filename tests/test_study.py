@@ -495,6 +495,7 @@ def test_resume_runs_exactly_the_cases_not_finished(tmp_path, monkeypatch):
     rows = read_table(tmp_path / "out" / CSV)
     assert [row["status"] for row in rows] == ["ok", "ok", "interrupted"]
     assert rows[2]["message"] == "terminated (SIGTERM) while it ran; --resume runs it again"
+    monkeypatch.setattr(sweep, "execute", Engine(REPLIES))
     with pytest.raises(OutputError, match="pass --resume"):  # not resumed unless asked
         sweep.run_study(study, tmp_path / "out", progress=False, plot=False)
     resumed = Engine(REPLIES)
@@ -721,7 +722,7 @@ def test_the_fmu_cache_stores_each_fmu_once_and_links_our_set(cache):
 #: A stand-in for the runner program (``python -m pendulum3d.cosim.study.runner``): its
 #: protocol, without the package (fast to start); a case's ``do`` says what it does.
 STAND_IN = """
-import os, pickle, signal, sys, time
+import os, pickle, signal, sys, tempfile, time
 from multiprocessing.connection import Connection
 
 requests = Connection(int(sys.argv[-2]), writable=False)
@@ -741,6 +742,7 @@ while True:
     metrics = {"fell": False, "pid": os.getpid(), "session": os.getsid(0) == os.getpid()}
     metrics["opencv_threads"] = os.environ.get("OPENCV_FOR_THREADS_NUM")
     metrics["argv"] = sys.argv[1:3]
+    metrics["tmpdir"] = tempfile.gettempdir()
     metrics["stdin_is_null"] = os.path.samestat(os.fstat(0), os.stat(os.devnull))
     metrics["prints_to_stderr"] = os.path.samestat(os.fstat(1), os.fstat(2))
     reply = {"status": "ok", "message": None, "metrics": metrics, "log": [], "run_time_s": 0.0}
@@ -805,6 +807,14 @@ def test_a_worker_runs_its_cases_in_one_runner_with_the_cached_fmus(stand_in, ca
     second = worker.run_case(payload("k2"))
     assert second["metrics"]["pid"] == first["metrics"]["pid"]  # the same runner process
     assert worker._RUNNING == {} and worker._STOPPED == set()
+    # the runner's temporary files in a folder of its own, removed at the worker's exit
+    scratch = Path(first["metrics"]["tmpdir"])
+    assert scratch.parent == Path(tempfile.gettempdir()) and scratch.is_dir()
+    assert scratch.name.startswith("pendulum3d-runner-")
+    worker._end_runners()  # atexit
+    assert not scratch.exists() and worker._LIVE == set()
+    with pytest.raises(ProcessLookupError):
+        os.kill(first["metrics"]["pid"], 0)
 
 
 @pytest.mark.parametrize(
@@ -817,8 +827,11 @@ def test_a_worker_runs_its_cases_in_one_runner_with_the_cached_fmus(stand_in, ca
     ],
 )
 def test_a_case_that_hangs_or_dies_ends_alone(stand_in, do, status, message):
-    """Its status and why; its runner gone; the next case runs in a new runner."""
-    before = worker.run_case(payload("k0"))["metrics"]["pid"]
+    """Its status and why; its runner gone, with its temporary folder; the next case runs
+    in a new runner."""
+    warm = worker.run_case(payload("k0"))["metrics"]
+    before, scratch = warm["pid"], Path(warm["tmpdir"])
+    assert scratch.is_dir()
     failed = worker.run_case(payload("k1", do, timeout_s=0.5))
     assert failed == {
         "status": status,
@@ -830,8 +843,10 @@ def test_a_case_that_hangs_or_dies_ends_alone(stand_in, do, status, message):
     }
     with pytest.raises(ProcessLookupError):
         os.kill(before, 0)  # killed (the stand-in is the runner's only process)
+    assert not scratch.exists()
     after = worker.run_case(payload("k2"))
     assert after["status"] == "ok" and after["metrics"]["pid"] != before
+    assert Path(after["metrics"]["tmpdir"]).is_dir()
 
 
 def test_a_runner_that_never_starts_is_a_timeout(stand_in, monkeypatch):
