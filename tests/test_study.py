@@ -898,6 +898,7 @@ def test_a_case_stopped_while_its_runner_starts_does_not_run(stand_in, monkeypat
     stopped = worker.run_case(payload("k1"))
     assert (stopped["status"], stopped["message"]) == ("error", "stopped before it ran")
     assert worker._STOPPED == set()
+    assert worker._LIVE == set()  # the runner started for it ended, its folder removed
 
 
 def test_a_runner_that_cannot_take_a_case_has_died(stand_in):

@@ -237,7 +237,8 @@ def run_case(payload: dict) -> dict:
         if getattr(_RUNNERS, "runner", None) is None:
             _RUNNERS.runner = Runner()
         _RUNNING[key] = _RUNNERS.runner
-        if key in _STOPPED:
+        if key in _STOPPED:  # stopped while its runner started: the runner ends, unused
+            _RUNNERS.runner.kill()
             raise RunnerDiedError("stopped before it ran")
         reply = _RUNNERS.runner.run(request, payload["timeout_s"])
     except CaseTimeoutError as error:
