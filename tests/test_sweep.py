@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 import yaml
 from scipy import stats
@@ -207,19 +208,11 @@ def test_a_row_cut_short_is_dropped_and_the_rest_kept(tmp_path):
 
 
 def _held_open(folder: Path) -> list[str]:
-    """The files under ``folder`` that this process holds open (Linux's /proc/self/fd)."""
-    held = []
-    for descriptor in Path("/proc/self/fd").iterdir():
-        try:
-            target = os.readlink(descriptor)
-        except OSError:  # the descriptor of this listing, closed meanwhile
-            continue
-        if target.startswith(f"{folder}{os.sep}"):
-            held.append(Path(target).name)
-    return sorted(held)
+    """The names of the files in ``folder`` that this process holds open."""
+    held = psutil.Process().open_files()
+    return sorted(Path(file.path).name for file in held if Path(file.path).parent == folder)
 
 
-@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="reads Linux's /proc/self/fd")
 @pytest.mark.parametrize("end", ["finish", "close"])
 def test_a_table_ended_holds_none_of_its_files_open(tmp_path, end):
     """Finished, or closed as a study stopped by Ctrl-C leaves it: no file of the study

@@ -137,11 +137,11 @@ class Runner:
             # would compete with the other workers' cases (30 % longer cases on 2 workers)
             env={**os.environ, "OPENCV_FOR_THREADS_NUM": "1", "TMPDIR": self.scratch},
         )
-        _LIVE.add(self)
         os.close(request_read)
         os.close(reply_write)
         self.requests = Connection(request_write, readable=False)
         self.replies = Connection(reply_read, writable=False)
+        _LIVE.add(self)
         self._receive(RUNNER_START_TIMEOUT_S)
 
     def run(self, request: dict, timeout: float) -> dict:
@@ -237,21 +237,29 @@ def run_case(payload: dict) -> dict:
         if getattr(_RUNNERS, "runner", None) is None:
             _RUNNERS.runner = Runner()
         _RUNNING[key] = _RUNNERS.runner
-        if key in _STOPPED:  # stopped while its runner started: the runner ends, unused
-            _RUNNERS.runner.kill()
+        if key in _STOPPED:
             raise RunnerDiedError("stopped before it ran")
         reply = _RUNNERS.runner.run(request, payload["timeout_s"])
     except CaseTimeoutError as error:
-        _RUNNERS.runner = None
+        _drop_runner()
         reply = _failure("timeout", f"timeout: {error}; its process was killed")
     except RunnerDiedError as error:
-        _RUNNERS.runner = None
+        _drop_runner()
         reply = _failure("error", str(error))
     finally:
         _RUNNING.pop(key, None)
         _STOPPED.discard(key)
     reply["wall_time_s"] = time.perf_counter() - started
     return reply
+
+
+def _drop_runner() -> None:
+    """This thread's runner ended (if it has not already: a case stopped while its runner
+    started leaves it alive, unused) and forgotten; the next case starts a new one."""
+    runner = getattr(_RUNNERS, "runner", None)
+    if runner is not None:
+        runner.kill()
+    _RUNNERS.runner = None
 
 
 def stop_cases(keys: list[str]) -> list[str]:
