@@ -852,7 +852,11 @@ def test_a_case_that_hangs_or_dies_ends_alone(stand_in, do, status, message):
 def test_a_runner_that_never_starts_is_a_timeout(stand_in, monkeypatch):
     monkeypatch.setenv("STAND_IN_STUCK", "1")
     monkeypatch.setattr(worker, "RUNNER_START_TIMEOUT_S", 0.5)
-    stuck = worker.run_case(payload("k1"))
+    replies = []  # the first case of a worker thread, which has had no runner yet
+    first = threading.Thread(target=lambda: replies.append(worker.run_case(payload("k1"))))
+    first.start()
+    first.join(30.0)
+    [stuck] = replies
     assert (stuck["status"], stuck["message"]) == (
         "timeout",
         "timeout: no answer within 0.5 s; its process was killed",
